@@ -1,0 +1,251 @@
+"""Robot descriptions: one `robot.toml` (plus an MJCF) describes a robot to every part.
+
+Retargeting reads the joints' limits, caps and rules; the simulator reads the MJCF and the
+servo figures (actuators are built from them, so the TOML is the one source of truth for
+limits and servo strength); the bus drivers read ids, the protocol and the tick conversion.
+The format is documented in docs/robot-description.md.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+from dataclasses import dataclass, field
+from pathlib import Path
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from dyadbot.errors import RobotDescriptionError
+from dyadbot.robot_rules import RetargetRule, parse_rule
+
+SHIPPED_DIR = Path(__file__).parent / "robots"
+PROTOCOLS = ("dynamixel2", "feetech_sts")
+
+
+def user_config_dir() -> Path:
+    """`$DYADBOT_CONFIG`, else `$XDG_CONFIG_HOME/dyadbot`, else ~/.config/dyadbot."""
+    if os.environ.get("DYADBOT_CONFIG"):
+        return Path(os.environ["DYADBOT_CONFIG"])
+    base = os.environ.get("XDG_CONFIG_HOME") or Path.home() / ".config"
+    return Path(base) / "dyadbot"
+
+
+@dataclass(frozen=True)
+class ServoSpec:
+    """Data-sheet figures of the servo model used on the bus (SI units)."""
+
+    model: str
+    model_number: int
+    stall_torque: float  # N·m
+    no_load_speed: float  # rad/s
+    position_gain: float  # N·m/rad, stiffness of the position loop
+    armature: float  # kg·m², reflected rotor inertia
+    ticks_per_rev: int
+
+
+@dataclass(frozen=True)
+class BusSpec:
+    protocol: str
+    baudrate: int
+
+
+@dataclass(frozen=True)
+class JointSpec:
+    name: str
+    id: int
+    lower: float
+    upper: float
+    max_velocity: float  # rad/s
+    max_acceleration: float  # rad/s²
+    zero_ticks: int
+    direction: int  # +1 or -1
+    rest: float
+    rule: RetargetRule
+
+    def to_ticks(self, radians: float, ticks_per_rev: int, zero_ticks: int | None = None) -> int:
+        zero = self.zero_ticks if zero_ticks is None else zero_ticks
+        return int(round(zero + self.direction * radians * ticks_per_rev / (2 * math.pi)))
+
+    def to_radians(self, ticks: int, ticks_per_rev: int, zero_ticks: int | None = None) -> float:
+        zero = self.zero_ticks if zero_ticks is None else zero_ticks
+        return self.direction * (ticks - zero) * 2 * math.pi / ticks_per_rev
+
+
+@dataclass(frozen=True)
+class RetargetSettings:
+    soft_margin: float = 0.05  # rad kept free inside each limit
+    smooth_hz: float = 6.0  # zero-phase low-pass cutoff applied before resampling
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    name: str
+    description: str
+    mjcf: Path
+    bus: BusSpec
+    servo: ServoSpec
+    joints: tuple[JointSpec, ...]
+    retarget: RetargetSettings = field(default_factory=RetargetSettings)
+    path: Path | None = None
+
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        return tuple(j.name for j in self.joints)
+
+    def joint(self, name: str) -> JointSpec:
+        for j in self.joints:
+            if j.name == name:
+                return j
+        raise RobotDescriptionError(
+            f"robot {self.name!r} has no joint {name!r}; it has {', '.join(self.joint_names)}"
+        )
+
+
+# --- loading ------------------------------------------------------------------------------
+
+def available_robots() -> dict[str, Path]:
+    """Robot name → robot.toml, shipped robots first, then the user's config folder."""
+    found: dict[str, Path] = {}
+    for root in (SHIPPED_DIR, user_config_dir() / "robots"):
+        if root.is_dir():
+            for toml in sorted(root.glob("*/robot.toml")):
+                found.setdefault(toml.parent.name, toml)
+    return found
+
+
+def load_robot(name_or_path: str | os.PathLike) -> RobotDescription:
+    """Load a robot by shipped/user name (`desk-dxl`) or by a path to its robot.toml or folder."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.is_dir() or os.sep in str(name_or_path):
+        toml = p / "robot.toml" if p.is_dir() else p
+        if not toml.is_file():
+            raise RobotDescriptionError(f"{toml}: robot description not found; check the path")
+        return parse_robot_file(toml)
+    robots = available_robots()
+    if str(name_or_path) not in robots:
+        raise RobotDescriptionError(
+            f"unknown robot {str(name_or_path)!r}; known robots: {', '.join(robots) or 'none'} "
+            f"(add your own under {user_config_dir() / 'robots'}/<name>/robot.toml)"
+        )
+    return parse_robot_file(robots[str(name_or_path)])
+
+
+def parse_robot_file(path: Path) -> RobotDescription:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise RobotDescriptionError(f"{path}: cannot read ({e})") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise RobotDescriptionError(f"{path}: invalid TOML ({e})") from None
+    try:
+        return _parse(data, path)
+    except RobotDescriptionError as e:
+        raise RobotDescriptionError(f"{path}: {e}") from None
+
+
+class _Table:
+    """Read typed fields from a TOML table, with errors naming the field and unknown keys."""
+
+    def __init__(self, data: object, where: str):
+        if not isinstance(data, dict):
+            raise RobotDescriptionError(f"{where} must be a table")
+        self.data, self.where, self.used = data, where, set()
+
+    def get(self, key: str, kind: type, default=...):
+        self.used.add(key)
+        if key not in self.data:
+            if default is ...:
+                raise RobotDescriptionError(f"{self.where}: missing '{key}'")
+            return default
+        v = self.data[key]
+        if kind is float and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        if not isinstance(v, kind) or (kind in (int, float) and isinstance(v, bool)):
+            raise RobotDescriptionError(
+                f"{self.where}: '{key}' must be {kind.__name__}, got {type(v).__name__} {v!r}"
+            )
+        if kind is float and not math.isfinite(v):
+            raise RobotDescriptionError(f"{self.where}: '{key}' must be finite, got {v}")
+        return v
+
+    def positive(self, key: str, kind: type = float, default=...):
+        v = self.get(key, kind, default)
+        if v <= 0:
+            raise RobotDescriptionError(f"{self.where}: '{key}' must be > 0, got {v}")
+        return v
+
+    def done(self) -> None:
+        extra = sorted(set(self.data) - self.used)
+        if extra:
+            raise RobotDescriptionError(f"{self.where}: unknown key(s) {', '.join(extra)} (typo?)")
+
+
+def _parse(data: dict, path: Path) -> RobotDescription:
+    top = _Table(data, "robot")
+    name = top.get("name", str)
+    description = top.get("description", str, "")
+    mjcf = (path.parent / top.get("mjcf", str)).resolve()
+    if not mjcf.is_file():
+        raise RobotDescriptionError(f"MJCF file {mjcf} not found; 'mjcf' is relative to robot.toml")
+
+    b = _Table(top.get("bus", dict), "[bus]")
+    protocol = b.get("protocol", str)
+    if protocol not in PROTOCOLS:
+        raise RobotDescriptionError(f"[bus]: protocol {protocol!r} unknown; use one of {', '.join(PROTOCOLS)}")
+    bus = BusSpec(protocol, b.positive("baudrate", int))
+    b.done()
+
+    s = _Table(top.get("servo", dict), "[servo]")
+    servo = ServoSpec(
+        model=s.get("model", str), model_number=s.get("model_number", int),
+        stall_torque=s.positive("stall_torque"), no_load_speed=s.positive("no_load_speed"),
+        position_gain=s.positive("position_gain"), armature=s.get("armature", float, 0.0),
+        ticks_per_rev=s.positive("ticks_per_rev", int, 4096),
+    )
+    s.done()
+
+    r = _Table(top.get("retarget", dict, {}), "[retarget]")
+    settings = RetargetSettings(soft_margin=r.get("soft_margin", float, 0.05),
+                                smooth_hz=r.positive("smooth_hz", float, 6.0))
+    r.done()
+
+    raw_joints = top.get("joints", list)
+    top.done()
+    if not raw_joints:
+        raise RobotDescriptionError("no [[joints]] defined")
+    joints, ids = [], set()
+    for k, raw in enumerate(raw_joints):
+        j = _Table(raw, f"[[joints]] #{k + 1}")
+        jname = j.get("name", str)
+        j.where = f"joint {jname!r}"
+        spec = JointSpec(
+            name=jname, id=j.get("id", int), lower=j.get("lower", float), upper=j.get("upper", float),
+            max_velocity=j.positive("max_velocity"), max_acceleration=j.positive("max_acceleration"),
+            zero_ticks=j.get("zero_ticks", int, servo.ticks_per_rev // 2),
+            direction=j.get("direction", int, 1), rest=j.get("rest", float, 0.0),
+            rule=parse_rule(j.get("retarget", dict), f"joint {jname!r} retarget"),
+        )
+        j.done()
+        if spec.lower >= spec.upper:
+            raise RobotDescriptionError(f"joint {jname!r}: lower {spec.lower} must be below upper {spec.upper}")
+        if not spec.lower <= spec.rest <= spec.upper:
+            raise RobotDescriptionError(f"joint {jname!r}: rest {spec.rest} is outside [{spec.lower}, {spec.upper}]")
+        if spec.direction not in (1, -1):
+            raise RobotDescriptionError(f"joint {jname!r}: direction must be 1 or -1")
+        if not 0 <= spec.id <= 252:
+            raise RobotDescriptionError(f"joint {jname!r}: servo id {spec.id} outside 0..252")
+        if spec.id in ids:
+            raise RobotDescriptionError(f"joint {jname!r}: servo id {spec.id} is used twice")
+        if 2 * settings.soft_margin >= spec.upper - spec.lower:
+            raise RobotDescriptionError(f"joint {jname!r}: soft_margin leaves no range")
+        ids.add(spec.id)
+        joints.append(spec)
+    if len({j.name for j in joints}) != len(joints):
+        raise RobotDescriptionError("joint names repeat")
+    return RobotDescription(name, description, mjcf, bus, servo, tuple(joints), settings, path)
