@@ -10,6 +10,7 @@ parent of its first joint, expressed in the SMPL-X body frame (y up, z forward, 
                {rule="direction", chain=["left_collar","left_shoulder"], bone=[1,0,0],
                 mode="atan2", y=[0,0,1], x=[0,-1,0]}   → atan2(d·y, d·x)
                {..., mode="asin", axis=[1,0,0]}          → asin(d·axis)
+               {..., mode="angle", axis=[0,-1,0]}        → acos(d·axis)
     bend       the angle between a bone and itself after one joint's rotation:
                {rule="bend", joint="left_elbow", bone=[1,0,0]}   (0 = straight, ≥ 0)
     linear     a linear map of the jaw opening and expression coefficients:
@@ -40,7 +41,7 @@ class EulerRule:
 class DirectionRule:
     chain: tuple[int, ...]
     bone: tuple[float, float, float]
-    mode: str  # "atan2" | "asin"
+    mode: str  # "atan2" | "asin" | "angle"
     y: tuple[float, float, float] = (0.0, 0.0, 0.0)
     x: tuple[float, float, float] = (0.0, 0.0, 0.0)
     axis: tuple[float, float, float] = (0.0, 0.0, 0.0)
@@ -141,10 +142,10 @@ def parse_rule(d: dict, where: str) -> RetargetRule:
         if mode == "atan2":
             return DirectionRule(_chain(d, where), bone, mode, y=_vec(d, "y", where),
                                  x=_vec(d, "x", where), scale=scale, offset=offset)
-        if mode == "asin":
+        if mode in ("asin", "angle"):
             return DirectionRule(_chain(d, where), bone, mode, axis=_vec(d, "axis", where),
                                  scale=scale, offset=offset)
-        raise RobotDescriptionError(f"{where}: 'mode' must be 'atan2' or 'asin', got {mode!r}")
+        raise RobotDescriptionError(f"{where}: 'mode' must be 'atan2', 'asin' or 'angle', got {mode!r}")
     if kind == "bend":
         name = d.get("joint")
         try:

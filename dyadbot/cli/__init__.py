@@ -1,0 +1,1 @@
+"""The `dyadbot` command line. `main.py` assembles the sub-commands from the modules here."""

@@ -1,0 +1,80 @@
+"""Entry point of the `dyadbot` command.
+
+Each command module exposes `register(subparsers)`, which adds its sub-commands and sets
+`func` on each: `func(args) -> int` returns the exit code. Errors a user can cause
+(`dyadbot.errors.InputError`) are printed as one line and exit with code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from dyadbot import __version__
+from dyadbot.errors import InputError
+
+# Modules that contribute sub-commands, in the order they appear in `dyadbot --help`.
+COMMAND_MODULES = (
+    "dyadbot.cli.replay_commands",
+    "dyadbot.cli.bus_commands",
+    "dyadbot.cli.corpus_commands",
+)
+
+EXIT_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but usage errors are one line plus a hint, with exit code 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(EXIT_INPUT, f"error: {self.prog}: {message} (see `{self.prog} --help`)\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="dyadbot",
+        description="Two tabletop robots hold a conversation with their bodies.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="Example: dyadbot demo -o demo_out   (see `dyadbot COMMAND --help`)",
+    )
+    parser.add_argument("--version", action="version", version=f"dyadbot {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMAND_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name == name:  # that part of dyadbot is not built yet
+                continue
+            raise
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return EXIT_INPUT
+    try:
+        return int(args.func(args) or 0)
+    except InputError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def command(sub, name: str, help: str, example: str, func) -> argparse.ArgumentParser:
+    """Add a sub-command whose --help ends with an example; used by every command module."""
+    p = sub.add_parser(name, help=help, description=help, epilog=f"Example:\n  {example}",
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.set_defaults(func=func)
+    return p
+
+
+if __name__ == "__main__":
+    sys.exit(main())
