@@ -68,13 +68,5 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_INTERRUPTED
 
 
-def command(sub, name: str, help: str, example: str, func) -> argparse.ArgumentParser:
-    """Add a sub-command whose --help ends with an example; used by every command module."""
-    p = sub.add_parser(name, help=help, description=help, epilog=f"Example:\n  {example}",
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.set_defaults(func=func)
-    return p
-
-
 if __name__ == "__main__":
     sys.exit(main())
