@@ -1,0 +1,275 @@
+"""Sub-commands for recorded motion in simulation: robots, retarget, check, render, replay, demo."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from dyadbot.cli.common import command
+from dyadbot.errors import InputError
+from dyadbot.robot import RobotDescription, available_robots, load_robot
+
+DEFAULT_ROBOTS = "desk-dxl,desk-sts"
+
+
+# --- argument helpers --------------------------------------------------------------------
+
+def _robots(spec: str) -> list[RobotDescription]:
+    names = [s.strip() for s in spec.split(",") if s.strip()]
+    if not 1 <= len(names) <= 2:
+        raise InputError(f"--robots takes one or two robot names separated by a comma, got {spec!r}")
+    return [load_robot(n) for n in names]
+
+
+def _output(path: str | None, suffixes: tuple[str, ...], what: str) -> Path | None:
+    """Validate an output path before any long work starts."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.suffix.lower() not in suffixes:
+        raise InputError(f"{what} {p}: use a file name ending in {' or '.join(suffixes)}")
+    if not (p.parent if str(p.parent) else Path(".")).is_dir():
+        raise InputError(f"{what} {p}: folder {p.parent} does not exist; create it first")
+    if p.is_dir():
+        raise InputError(f"{what} {p} is a folder; give a file name")
+    return p
+
+
+def _rate(value: str) -> float:
+    try:
+        rate = float(value)
+    except ValueError:
+        raise InputError(f"--rate must be a number of Hz, got {value!r}") from None
+    if not 1.0 <= rate <= 1000.0:
+        raise InputError(f"--rate {rate:g} Hz is outside 1..1000 Hz")
+    return rate
+
+
+def _size(value: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in value.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size must look like 640x360, got {value!r}") from None
+    if not (64 <= w <= 3840 and 64 <= h <= 2160):
+        raise InputError(f"--size {w}x{h} is outside 64x64..3840x2160")
+    return w, h
+
+
+def _load_trajectory(path: str):
+    from dyadbot.trajectory import Trajectory
+
+    return Trajectory.load(path)
+
+
+def _robots_of(traj) -> list[RobotDescription]:
+    return [load_robot(r) for r in traj.robots]
+
+
+# --- commands ------------------------------------------------------------------------------
+
+def cmd_robots(args) -> int:
+    robots = [load_robot(p.parent) for p in available_robots().values()]
+    if args.json:
+        print(json.dumps([{
+            "name": r.name, "description": r.description, "protocol": r.bus.protocol,
+            "servo": r.servo.model, "toml": str(r.path),
+            "joints": [{"name": j.name, "id": j.id, "lower": j.lower, "upper": j.upper,
+                        "max_velocity": j.max_velocity, "max_acceleration": j.max_acceleration,
+                        "rest": j.rest} for j in r.joints],
+        } for r in robots], indent=2))
+        return 0
+    for r in robots:
+        print(f"{r.name}: {r.description}")
+        print(f"  bus {r.bus.protocol} @ {r.bus.baudrate} baud, servo {r.servo.model}; {r.path}")
+        print(f"  {'joint':22s} {'id':>3s} {'lower':>7s} {'upper':>7s} {'v max':>6s} {'a max':>6s}  (rad, rad/s, rad/s²)")
+        for j in r.joints:
+            print(f"  {j.name:22s} {j.id:3d} {j.lower:7.2f} {j.upper:7.2f} {j.max_velocity:6.1f} {j.max_acceleration:6.0f}")
+    return 0
+
+
+def _retarget(args):
+    from dyadbot.importers import load_motion
+    from retarget import retarget_motion
+
+    robots = _robots(args.robots)
+    motion = load_motion(args.motion, fps=args.fps)
+    if motion.n_people == 1 and not args.mirror and len(robots) == 2:
+        robots = robots[:1]
+        print(f"{args.motion}: one person; driving {robots[0].name} only (use --mirror to drive both)",
+              file=sys.stderr)
+    traj, summaries = retarget_motion(motion, robots, rate=_rate(args.rate), mirror=args.mirror)
+    return motion, traj, summaries
+
+
+def cmd_retarget(args) -> int:
+    out = _output(args.output, (".npz",), "trajectory")
+    csv_out = _output(args.csv, (".csv",), "CSV")
+    _, traj, summaries = _retarget(args)
+    traj.save(out)
+    if csv_out:
+        traj.to_csv(csv_out)
+    if args.json:
+        print(json.dumps([s.to_dict() for s in summaries], indent=2))
+    else:
+        for s in summaries:
+            print(s.format())
+        print(f"wrote {out} ({traj.n_frames} samples at {traj.fps:g} Hz, {traj.duration:.2f} s)")
+    return 0
+
+
+def _run_check(traj, as_json: bool, report_path: Path | None):
+    from dyadbot.atomic import atomic_output
+    from sim.check import check_trajectory
+
+    report = check_trajectory(traj, _robots_of(traj))
+    if as_json:
+        print(json.dumps(report.to_json(), indent=2))
+    else:
+        print(report.format_table())
+    if report_path:
+        with atomic_output(report_path) as tmp:
+            tmp.write_text(json.dumps(report.to_json(), indent=2))
+    return report
+
+
+def cmd_check(args) -> int:
+    report_path = _output(args.report, (".json",), "report")
+    report = _run_check(_load_trajectory(args.trajectory), args.json, report_path)
+    return 0 if report.passed else 1
+
+
+def _render(traj, video: Path | None, plot: Path | None, motion=None, fps=30.0,
+            size=(640, 360), progress=True) -> None:
+    if video:
+        from sim.render import render_video
+
+        render_video(traj, video, robots=_robots_of(traj), motion=motion, fps=fps, size=size,
+                     progress=progress)
+        print(f"wrote {video}")
+    if plot:
+        from sim.plot import plot_trajectory
+
+        plot_trajectory(traj, plot, robots=_robots_of(traj))
+        print(f"wrote {plot}")
+
+
+def cmd_render(args) -> int:
+    video = _output(args.output, (".mp4",), "video")
+    plot = _output(args.plot, (".png",), "plot")
+    traj = _load_trajectory(args.trajectory)
+    motion = None
+    if args.motion:
+        from dyadbot.importers import load_motion
+
+        motion = load_motion(args.motion)
+    _render(traj, video, plot, motion, fps=args.video_fps, size=_size(args.size),
+            progress=not args.quiet)
+    return 0
+
+
+def cmd_replay(args) -> int:
+    traj_out = _output(args.output, (".npz",), "trajectory")
+    video = _output(args.video, (".mp4",), "video")
+    plot = _output(args.plot, (".png",), "plot")
+    report_path = _output(args.report, (".json",), "report")
+    motion, traj, summaries = _retarget(args)
+    if not args.json:
+        for s in summaries:
+            print(s.format())
+    if traj_out:
+        traj.save(traj_out)
+        print(f"wrote {traj_out}")
+    report = _run_check(traj, args.json, report_path)
+    _render(traj, video, plot, motion if args.stick_figures else None, size=_size(args.size),
+            progress=not args.quiet)
+    if args.port:
+        if not report.passed and not args.force:
+            raise InputError("the MuJoCo check failed (see above); refusing to drive hardware. "
+                             "Fix the motion or pass --force if you are sure")
+        from dyadbot.cli.bus_commands import play_on_ports
+
+        return play_on_ports(traj, args.port, args)
+    return 0 if report.passed else 1
+
+
+def cmd_demo(args) -> int:
+    from dyadbot.demo_motion import scripted_exchange
+    from retarget import retarget_motion
+
+    out = Path(args.output)
+    out.mkdir(parents=True, exist_ok=True)
+    motion = scripted_exchange(duration=args.duration)
+    motion.save(out / "demo_motion.npz")
+    robots = _robots(DEFAULT_ROBOTS)
+    traj, _ = retarget_motion(motion, robots)
+    traj.save(out / "demo_trajectory.npz")
+    report = _run_check(traj, False, out / "demo_check.json")
+    _render(traj, out / "demo.mp4", out / "demo_joints.png", motion, size=_size(args.size),
+            progress=not args.quiet)
+    print(f"demo written to {out}/ (motion, trajectory, check report, video, plot)")
+    return 0 if report.passed else 1
+
+
+# --- registration --------------------------------------------------------------------------
+
+def _motion_args(p) -> None:
+    p.add_argument("motion", help="motion file: BEAT2/AMASS .npz, SHOW .pkl, TalkSHOW .npy or dyadbot .npz")
+    p.add_argument("--robots", default=DEFAULT_ROBOTS,
+                   help=f"robot for person 1[,robot for person 2] (default {DEFAULT_ROBOTS})")
+    p.add_argument("--mirror", action="store_true",
+                   help="drive both robots from a one-person file (the second mirrors the first)")
+    p.add_argument("--rate", default="100", help="control rate of the trajectory in Hz (default 100)")
+    p.add_argument("--fps", type=float, default=None, help="frame rate of the motion when the file has none")
+
+
+def register(sub) -> None:
+    p = command(sub, "robots", "List the known robots with their joints and limits.",
+                "dyadbot robots --json", cmd_robots)
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+
+    p = command(sub, "retarget", "Map SMPL-X motion onto robot joints (a Trajectory .npz).",
+                "dyadbot retarget talk.npz -o talk_traj.npz --csv talk_traj.csv", cmd_retarget)
+    _motion_args(p)
+    p.add_argument("-o", "--output", required=True, help="trajectory file to write (.npz)")
+    p.add_argument("--csv", help="also export the trajectory as CSV")
+    p.add_argument("--json", action="store_true", help="print the clamp/cap summary as JSON")
+
+    p = command(sub, "check", "Run a trajectory through the MuJoCo scene and judge it (exit 1 = fail).",
+                "dyadbot check talk_traj.npz --json", cmd_check)
+    p.add_argument("trajectory", help="trajectory file (.npz)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--report", help="also write the JSON report to this file")
+
+    p = command(sub, "render", "Render a trajectory to an MP4 video (and optionally a joint plot).",
+                "dyadbot render talk_traj.npz -o talk.mp4 --plot talk.png --motion talk.npz", cmd_render)
+    p.add_argument("trajectory", help="trajectory file (.npz)")
+    p.add_argument("-o", "--output", required=True, help="video file to write (.mp4)")
+    p.add_argument("--plot", help="also write a PNG of each joint against its limits")
+    p.add_argument("--motion", help="motion file to draw beside the robots as stick figures")
+    p.add_argument("--size", default="640x360", help="video size WxH (default 640x360)")
+    p.add_argument("--video-fps", type=float, default=30.0, help="video frame rate (default 30)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+    p = command(sub, "replay", "Motion file → retarget → MuJoCo check → optional video (and hardware).",
+                "dyadbot replay ../shared/data/beat2_scott/2_scott_0_1_1.npz --mirror --video out.mp4",
+                cmd_replay)
+    _motion_args(p)
+    p.add_argument("-o", "--output", help="also save the trajectory (.npz)")
+    p.add_argument("--video", help="render an MP4 of the robots")
+    p.add_argument("--plot", help="write a PNG of each joint against its limits")
+    p.add_argument("--stick-figures", action="store_true", help="draw the people beside the robots in the video")
+    p.add_argument("--size", default="640x360", help="video size WxH (default 640x360)")
+    p.add_argument("--report", help="write the check report as JSON")
+    p.add_argument("--json", action="store_true", help="print the check report as JSON")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--port", action="append", metavar="ROBOT=PATH",
+                   help="stream to hardware after a passing check, e.g. desk-dxl=/dev/ttyUSB0 (repeatable)")
+    p.add_argument("--force", action="store_true", help="drive hardware even when the check fails")
+
+    p = command(sub, "demo", "Run the bundled example: a scripted two-person exchange on both robots, to video.",
+                "dyadbot demo -o demo_out", cmd_demo)
+    p.add_argument("-o", "--output", default="demo_out", help="folder for the results (default demo_out)")
+    p.add_argument("--duration", type=float, default=8.0, help="seconds of conversation (default 8)")
+    p.add_argument("--size", default="640x360", help="video size WxH (default 640x360)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
