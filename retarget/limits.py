@@ -43,8 +43,11 @@ def _lipschitz_envelopes(x: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.n
 def cap_velocity(x: np.ndarray, v_max: np.ndarray, rate: float) -> tuple[np.ndarray, np.ndarray]:
     """Limit |Δx| per sample to v_max / rate. Returns (signal, frames that were changed)."""
     d = np.asarray(v_max, dtype=float) / rate
-    upper, lower = _lipschitz_envelopes(x, d)
-    y = 0.5 * (upper + lower)
+    y = x.copy()
+    fast = np.abs(np.diff(x, axis=0)).max(axis=0, initial=0.0) > d
+    if fast.any():  # only joints that break the cap are touched, so the rest stay bit-exact
+        upper, lower = _lipschitz_envelopes(x[:, fast], d[fast])
+        y[:, fast] = 0.5 * (upper + lower)
     changed = np.abs(y - x) > 1e-12
     return y, changed
 
