@@ -21,7 +21,8 @@ def test_roundtrip_and_csv(tmp_path):
     assert back.robots == ("a", "b") and back.fps == 100.0
     np.testing.assert_array_equal(back.track("a").positions, t.track("a").positions)
     t.to_csv(tmp_path / "t.csv")
-    rows = list(csv.reader(open(tmp_path / "t.csv")))
+    with open(tmp_path / "t.csv") as f:
+        rows = list(csv.reader(f))
     assert rows[0] == ["t", "a.j1", "a.j2", "b.k"] and len(rows) == 51
     assert float(rows[2][0]) == pytest.approx(0.01)
 
