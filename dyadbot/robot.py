@@ -49,8 +49,13 @@ class ServoSpec:
 
 @dataclass(frozen=True)
 class BusSpec:
+    """Serial bus settings. The optional fields tune the bus drivers (docs/hardware.md)."""
+
     protocol: str
     baudrate: int
+    timeout_ms: float = 4.0  # reply wait beyond the wire time of the expected reply
+    retries: int = 1  # extra attempts of a failed read within one control tick
+    return_delay_us: int = 0  # servo Return Delay Time to set on connect (2 µs steps, 0..508)
 
 
 @dataclass(frozen=True)
@@ -198,8 +203,13 @@ def _parse(data: dict, path: Path) -> RobotDescription:
     protocol = b.get("protocol", str)
     if protocol not in PROTOCOLS:
         raise RobotDescriptionError(f"[bus]: protocol {protocol!r} unknown; use one of {', '.join(PROTOCOLS)}")
-    bus = BusSpec(protocol, b.positive("baudrate", int))
+    bus = BusSpec(protocol, b.positive("baudrate", int), timeout_ms=b.positive("timeout_ms", float, 4.0),
+                  retries=b.get("retries", int, 1), return_delay_us=b.get("return_delay_us", int, 0))
     b.done()
+    if not 0 <= bus.retries <= 10:
+        raise RobotDescriptionError(f"[bus]: retries must be 0..10, got {bus.retries}")
+    if not 0 <= bus.return_delay_us <= 508:
+        raise RobotDescriptionError(f"[bus]: return_delay_us must be 0..508 (2 µs steps), got {bus.return_delay_us}")
 
     s = _Table(top.get("servo", dict), "[servo]")
     servo = ServoSpec(
