@@ -42,11 +42,11 @@
               <geom name="right_eye" class="visual" type="sphere" size="0.013" pos="0.056 -0.024 0.07" rgba="0.05 0.05 0.05 1"/>
               <geom name="beak" class="visual" type="box" size="0.012 0.018 0.006" pos="0.065 0 0.045" rgba="0.95 0.65 0.25 1"/>
               <body name="left_ear" pos="0 0.035 0.105">
-                <joint name="left_ear" type="hinge" axis="-1 0 0"/>
+                <joint name="left_ear" type="hinge" axis="1 0 0"/>
                 <geom name="left_ear" type="box" size="0.014 0.005 0.026" pos="0 0.018 0.018" euler="-0.8 0 0" mass="0.06" rgba="0.40 0.65 0.50 1"/>
               </body>
               <body name="right_ear" pos="0 -0.035 0.105">
-                <joint name="right_ear" type="hinge" axis="1 0 0"/>
+                <joint name="right_ear" type="hinge" axis="-1 0 0"/>
                 <geom name="right_ear" type="box" size="0.014 0.005 0.026" pos="0 -0.018 0.018" euler="0.8 0 0" mass="0.06" rgba="0.40 0.65 0.50 1"/>
               </body>
             </body>
