@@ -14,7 +14,7 @@
       <geom name="base" type="cylinder" size="0.055 0.015" pos="0 0 0.015" mass="0.35" rgba="0.25 0.27 0.32 1"/>
       <body name="torso" pos="0 0 0.03">
         <joint name="torso_yaw" type="hinge" axis="0 0 1"/>
-        <geom name="torso" type="capsule" fromto="0 0 0.01 0 0 0.13" size="0.042" mass="0.30"/>
+        <geom name="torso" type="capsule" fromto="0 0 0.02 0 0 0.13" size="0.042" mass="0.30"/>
         <geom class="visual" type="box" size="0.004 0.025 0.03" pos="0.042 0 0.08" rgba="0.2 0.6 0.9 1"/>
         <body name="neck" pos="0 0 0.15">
           <joint name="head_yaw" type="hinge" axis="0 0 1"/>

@@ -1,0 +1,16 @@
+"""MuJoCo simulation of the robots: scene assembly, the trajectory check, video and plots.
+
+Depends on `dyadbot` core types only (robot descriptions, trajectories, motion, atomic
+output); never on the CLI, the generator or the servo buses.
+
+MuJoCo picks its OpenGL backend once, when it is first imported. So that offscreen video
+works on a headless Linux machine, importing `sim` sets `MUJOCO_GL=osmesa` unless the
+environment already names a backend (`MUJOCO_GL=egl` is faster where a GPU driver exists).
+Code that imports `mujoco` before `sim` must set `MUJOCO_GL` itself.
+"""
+
+import os
+import sys
+
+if sys.platform.startswith("linux"):
+    os.environ.setdefault("MUJOCO_GL", "osmesa")

@@ -1,0 +1,249 @@
+"""MuJoCo scenes built from robot descriptions with `mujoco.MjSpec`.
+
+The MJCF of a robot holds only shape and mass. Everything that describes the servos comes
+from robot.toml and is added here (docs/simulation.md has the numbers):
+
+- joint limits (`range`, `limited`),
+- joint damping = stall_torque / no_load_speed (a DC motor's back-EMF: under a
+  stall-torque-limited drive the terminal speed is about the no-load speed),
+- the reflected rotor inertia as joint armature,
+- one position actuator per joint, named like the joint: kp = position_gain,
+  forcerange = ±stall_torque, ctrlrange = the joint's limits.
+
+`build_scene` stands one or two robots on a table facing each other: seat 0 at
+x = -spacing/2 facing +x, seat 1 at x = +spacing/2 turned 180° about z, facing -x. Names
+inside the scene carry a per-seat prefix (`s0/`, `s1/`), so two copies of one robot work.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from dyadbot.errors import RobotDescriptionError
+from dyadbot.robot import RobotDescription
+
+TIMESTEP = 0.002  # s, physics step
+TABLE_HEIGHT = 0.75  # m, height of the table top above the floor
+TABLE_SIZE = (0.80, 0.60, 0.03)  # m, length (x), depth (y), thickness of the top
+DEFAULT_SPACING = 0.26  # m, centre-to-centre distance between the two robots' bases
+CAMERA = "dyad"  # the fixed camera that frames both robots from the side-front
+MAX_SEATS = 2
+
+
+@dataclass(frozen=True, eq=False)
+class Seat:
+    """Where one robot sits in a compiled scene; index arrays follow robot.toml joint order."""
+
+    index: int
+    robot: RobotDescription
+    prefix: str
+    joint_names: tuple[str, ...]  # robot.toml order, without the prefix
+    joint_ids: np.ndarray
+    qpos_adr: np.ndarray
+    dof_adr: np.ndarray
+    actuator_ids: np.ndarray
+    geom_ids: np.ndarray  # every geom of this robot (collision and visual)
+    lower: np.ndarray
+    upper: np.ndarray
+    rest: np.ndarray
+    stall_torque: float
+
+
+@dataclass(frozen=True, eq=False)
+class Scene:
+    """A compiled scene: the model plus the addresses of each seat's joints and geoms."""
+
+    model: mujoco.MjModel
+    seats: tuple[Seat, ...]
+    table_geom_ids: np.ndarray
+    geom_seat: np.ndarray  # per geom: seat index, -1 table, -2 anything else
+    spacing: float
+    table_height: float = TABLE_HEIGHT
+    camera: str = CAMERA
+
+    @property
+    def qpos_adr(self) -> np.ndarray:
+        """qpos addresses of every seat's joints, seat by seat, in robot.toml order."""
+        return np.concatenate([s.qpos_adr for s in self.seats])
+
+    @property
+    def dof_adr(self) -> np.ndarray:
+        return np.concatenate([s.dof_adr for s in self.seats])
+
+    @property
+    def actuator_ids(self) -> np.ndarray:
+        return np.concatenate([s.actuator_ids for s in self.seats])
+
+    def rest_qpos(self) -> np.ndarray:
+        """A full qpos vector with every robot in its rest pose."""
+        q = self.model.qpos0.copy()
+        for s in self.seats:
+            q[s.qpos_adr] = s.rest
+        return q
+
+    def geom_name(self, g: int) -> str:
+        """A geom's name, or `<body>:geom<k>` when the MJCF leaves it unnamed."""
+        name = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, int(g))
+        if name:
+            return name
+        body = int(self.model.geom_bodyid[g])
+        first = int(self.model.body_geomadr[body])
+        bname = mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_BODY, body) or "world"
+        return f"{bname}:geom{int(g) - first}"
+
+
+def robot_spec(robot: RobotDescription) -> mujoco.MjSpec:
+    """The robot's MJCF as an `MjSpec`, with limits, damping, armature and actuators added."""
+    try:
+        spec = mujoco.MjSpec.from_file(str(robot.mjcf))
+    except Exception as e:  # mujoco raises ValueError with the parser's message
+        raise RobotDescriptionError(f"{robot.mjcf}: invalid MJCF ({_one_line(e)})") from None
+    mjcf_joints = {j.name for j in spec.joints}
+    missing = [n for n in robot.joint_names if n not in mjcf_joints]
+    extra = sorted(mjcf_joints - set(robot.joint_names))
+    if missing or extra:
+        parts = ([f"robot.toml joints missing from the MJCF: {', '.join(missing)}"] if missing else []) + (
+            [f"MJCF joints without a robot.toml entry: {', '.join(extra)}"] if extra else [])
+        raise RobotDescriptionError(f"{robot.mjcf}: {'; '.join(parts)}; make the joint names agree")
+    if spec.actuators:
+        raise RobotDescriptionError(
+            f"{robot.mjcf}: the MJCF declares actuators; remove them, they are built from robot.toml"
+        )
+    servo = robot.servo
+    to_spec_angle = np.degrees if spec.compiler.degree else (lambda a: a)
+    damping = servo.stall_torque / servo.no_load_speed
+    on = mujoco.mjtLimited.mjLIMITED_TRUE
+    for j in robot.joints:
+        jt = spec.joint(j.name)
+        if jt.type != mujoco.mjtJoint.mjJNT_HINGE:
+            raise RobotDescriptionError(f"{robot.mjcf}: joint {j.name!r} must be a hinge")
+        jt.range = [float(to_spec_angle(j.lower)), float(to_spec_angle(j.upper))]
+        jt.limited = on
+        jt.damping = [damping, 0.0, 0.0]  # linear term only (MuJoCo ≥ 3.5 takes a polynomial)
+        jt.armature = servo.armature
+        act = spec.add_actuator(name=j.name, target=j.name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.set_to_position(kp=servo.position_gain)
+        act.ctrlrange, act.ctrllimited = [j.lower, j.upper], on
+        act.forcerange, act.forcelimited = [-servo.stall_torque, servo.stall_torque], on
+    return spec
+
+
+def build_scene(robots: list[RobotDescription], spacing: float = DEFAULT_SPACING) -> Scene:
+    """Stand one or two robots on a table facing each other and compile the scene."""
+    robots = list(robots)
+    if not 1 <= len(robots) <= MAX_SEATS:
+        raise RobotDescriptionError(f"a scene holds 1 or 2 robots, got {len(robots)}")
+    if not spacing > 0:
+        raise RobotDescriptionError(f"robot spacing must be > 0 m, got {spacing}")
+    spec = mujoco.MjSpec()
+    spec.modelname = "dyad"
+    spec.compiler.degree = False
+    spec.option.timestep = TIMESTEP
+    spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    spec.visual.global_.offwidth = 1920
+    spec.visual.global_.offheight = 1080
+    _add_environment(spec)
+    for i, robot in enumerate(robots):
+        x = -spacing / 2 if len(robots) == 2 else 0.0
+        if i == 1:
+            x = spacing / 2
+        yaw = 0.0 if i == 0 else np.pi
+        frame = spec.worldbody.add_frame(pos=[x, 0.0, TABLE_HEIGHT], quat=_yaw_quat(yaw))
+        child = robot_spec(robot)
+        root_name = child.worldbody.first_body().name
+        spec.attach(child, prefix=f"s{i}/", frame=frame)
+        spec.add_exclude(bodyname1=f"s{i}/{root_name}", bodyname2="table")
+    model = spec.compile()
+    return _index(model, robots, spacing)
+
+
+# --- environment --------------------------------------------------------------------------
+
+def _add_environment(spec: mujoco.MjSpec) -> None:
+    """Floor, table, lights, sky and the fixed camera."""
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.55, 0.65, 0.78], rgb2=[0.12, 0.13, 0.16], width=256, height=256)
+    spec.add_texture(name="floor", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
+                     rgb1=[0.32, 0.33, 0.36], rgb2=[0.26, 0.27, 0.30], width=256, height=256)
+    floor_mat = spec.add_material(name="floor", texrepeat=[6, 6], reflectance=0.05)
+    floor_mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor"
+    spec.add_material(name="table", rgba=[0.62, 0.45, 0.30, 1.0], reflectance=0.03)
+    spec.visual.headlight.ambient = [0.25, 0.25, 0.25]
+    spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
+
+    world = spec.worldbody
+    world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.05],
+                   material="floor", contype=0, conaffinity=0)
+    L, D, T = TABLE_SIZE
+    table = world.add_body(name="table", pos=[0, 0, TABLE_HEIGHT])
+    table.add_geom(name="table_top", type=mujoco.mjtGeom.mjGEOM_BOX, size=[L / 2, D / 2, T / 2],
+                   pos=[0, 0, -T / 2], material="table")
+    for k, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
+        table.add_geom(name=f"table_leg{k}", type=mujoco.mjtGeom.mjGEOM_BOX,
+                       size=[0.025, 0.025, (TABLE_HEIGHT - T) / 2],
+                       pos=[sx * (L / 2 - 0.05), sy * (D / 2 - 0.05), -T - (TABLE_HEIGHT - T) / 2],
+                       material="table", contype=0, conaffinity=0)
+    world.add_light(name="key", pos=[-0.6, -0.8, TABLE_HEIGHT + 1.4], dir=[0.4, 0.55, -0.75],
+                    diffuse=[0.75, 0.75, 0.72], castshadow=True)
+    world.add_light(name="fill", pos=[0.8, 0.6, TABLE_HEIGHT + 1.0], dir=[-0.5, -0.4, -0.75],
+                    diffuse=[0.30, 0.32, 0.36], castshadow=False)
+    pos = np.array([0.0, -0.62, TABLE_HEIGHT + 0.38])
+    target = np.array([0.0, 0.0, TABLE_HEIGHT + 0.13])
+    world.add_camera(name=CAMERA, pos=pos.tolist(), quat=look_at_quat(pos, target).tolist(), fovy=45)
+
+
+def look_at_quat(pos: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Quaternion of a MuJoCo camera at `pos` looking at `target` (camera looks along -z)."""
+    f = np.asarray(target, float) - np.asarray(pos, float)
+    f /= np.linalg.norm(f)
+    x = np.cross(f, up)
+    x /= np.linalg.norm(x)
+    y = np.cross(x, f)
+    mat = np.column_stack([x, y, -f]).reshape(-1)
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, mat)
+    return quat
+
+
+def _yaw_quat(yaw: float) -> list[float]:
+    return [float(np.cos(yaw / 2)), 0.0, 0.0, float(np.sin(yaw / 2))]
+
+
+# --- indexing -----------------------------------------------------------------------------
+
+def _index(model: mujoco.MjModel, robots: list[RobotDescription], spacing: float) -> Scene:
+    seats = []
+    geom_seat = np.full(model.ngeom, -2, dtype=np.int64)
+    root_of_geom = model.body_rootid[model.geom_bodyid]
+    for i, robot in enumerate(robots):
+        prefix = f"s{i}/"
+        jid = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, prefix + n)
+                        for n in robot.joint_names])
+        aid = np.array([mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_ACTUATOR, prefix + n)
+                        for n in robot.joint_names])
+        root = model.body_rootid[model.jnt_bodyid[jid[0]]]
+        geoms = np.flatnonzero(root_of_geom == root)
+        geom_seat[geoms] = i
+        seats.append(Seat(
+            index=i, robot=robot, prefix=prefix, joint_names=robot.joint_names, joint_ids=jid,
+            qpos_adr=model.jnt_qposadr[jid].copy(), dof_adr=model.jnt_dofadr[jid].copy(),
+            actuator_ids=aid, geom_ids=geoms,
+            lower=np.array([j.lower for j in robot.joints]),
+            upper=np.array([j.upper for j in robot.joints]),
+            rest=np.array([j.rest for j in robot.joints]),
+            stall_torque=robot.servo.stall_torque,
+        ))
+    table_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "table")
+    table_geoms = np.flatnonzero(model.geom_bodyid == table_body)
+    geom_seat[table_geoms] = -1
+    return Scene(model=model, seats=tuple(seats), table_geom_ids=table_geoms,
+                 geom_seat=geom_seat, spacing=float(spacing))
+
+
+def _one_line(e: Exception) -> str:
+    return " ".join(str(e).split())

@@ -1,0 +1,56 @@
+"""Pair a trajectory's tracks with robot descriptions, columns in robot.toml joint order."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dyadbot.errors import TrajectoryFormatError
+from dyadbot.robot import RobotDescription, load_robot
+from dyadbot.trajectory import Trajectory
+from sim.scene import MAX_SEATS
+
+
+@dataclass(frozen=True, eq=False)
+class MatchedTrack:
+    """One seat's robot and its commanded positions, (N, J) in robot.toml joint order."""
+
+    robot: RobotDescription
+    positions: np.ndarray
+
+
+def match_tracks(traj: Trajectory, robots: list[RobotDescription] | None = None) -> list[MatchedTrack]:
+    """Robot descriptions for the tracks (default: `load_robot(track.robot)`) and their columns.
+
+    A track whose joint names are not exactly its robot's joints raises
+    `TrajectoryFormatError` with one line naming the missing and unexpected joints.
+    """
+    if len(traj.tracks) > MAX_SEATS:
+        raise TrajectoryFormatError(
+            f"trajectory has {len(traj.tracks)} robot tracks; the simulation seats at most {MAX_SEATS}"
+        )
+    if robots is None:
+        robots = [load_robot(tr.robot) for tr in traj.tracks]
+    robots = list(robots)
+    if len(robots) != len(traj.tracks):
+        raise TrajectoryFormatError(
+            f"trajectory has {len(traj.tracks)} robot track(s) but {len(robots)} robot(s) were given; "
+            "give one robot per track, in seat order"
+        )
+    out = []
+    for i, (tr, robot) in enumerate(zip(traj.tracks, robots, strict=True)):
+        want, have = robot.joint_names, tr.joints
+        missing = [j for j in want if j not in have]
+        extra = [j for j in have if j not in want]
+        if missing or extra:
+            parts = ([f"missing {', '.join(missing)}"] if missing else []) + (
+                [f"unexpected {', '.join(extra)}"] if extra else [])
+            where = robot.path or robot.name
+            raise TrajectoryFormatError(
+                f"trajectory track {i} ({tr.robot}): joint names do not match {where} "
+                f"({'; '.join(parts)}); retarget the motion for robot {robot.name!r}"
+            )
+        cols = [have.index(j) for j in want]
+        out.append(MatchedTrack(robot, np.ascontiguousarray(tr.positions[:, cols])))
+    return out
