@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+import warnings
 
 from dyadbot import __version__
 from dyadbot.errors import InputError
@@ -52,7 +53,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _print_note(message, category, filename, lineno, file=None, line=None) -> None:
+    """Warnings (importer notes, etc.) become one `note:` line each on stderr."""
+    print(f"note: {message}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> int:
+    warnings.showwarning = _print_note
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "func", None):

@@ -157,14 +157,14 @@ def _render(traj, video: Path | None, plot: Path | None, motion=None, fps=30.0,
 def cmd_render(args) -> int:
     video = _output(args.output, (".mp4",), "video")
     plot = _output(args.plot, (".png",), "plot")
+    size = _size(args.size)
     traj = _load_trajectory(args.trajectory)
     motion = None
     if args.motion:
         from dyadbot.importers import load_motion
 
         motion = load_motion(args.motion)
-    _render(traj, video, plot, motion, fps=args.video_fps, size=_size(args.size),
-            progress=not args.quiet)
+    _render(traj, video, plot, motion, fps=args.video_fps, size=size, progress=not args.quiet)
     return 0
 
 
@@ -173,6 +173,7 @@ def cmd_replay(args) -> int:
     video = _output(args.video, (".mp4",), "video")
     plot = _output(args.plot, (".png",), "plot")
     report_path = _output(args.report, (".json",), "report")
+    size = _size(args.size)
     motion, traj, summaries = _retarget(args)
     if not args.json:
         for s in summaries:
@@ -181,7 +182,7 @@ def cmd_replay(args) -> int:
         traj.save(traj_out)
         print(f"wrote {traj_out}")
     report = _run_check(traj, args.json, report_path)
-    _render(traj, video, plot, motion if args.stick_figures else None, size=_size(args.size),
+    _render(traj, video, plot, motion if args.stick_figures else None, size=size,
             progress=not args.quiet)
     if args.port:
         if not report.passed and not args.force:
