@@ -50,7 +50,7 @@ def main() -> None:
         n_loop = 200
         poses = motion.poses[0, :n_loop]
 
-        def per_frame(robot=robot, poses=poses):
+        def per_frame(robot=robot, poses=poses, n_loop=n_loop):
             for k in range(n_loop):
                 rot = PoseRotations(poses[k : k + 1])
                 for j in robot.joints:
