@@ -1,0 +1,31 @@
+"""Onset strength (librosa's spectral flux) max-pooled onto the 30 fps grid."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dyadbot.audio.framing import frame_index
+from dyadbot.audio.spectral import mel_filterbank
+
+
+def onset_features(y: np.ndarray, sr: int, n_frames: int, fps: float, n_fft: int = 512,
+                   hop: int = 160, n_mels: int = 40) -> np.ndarray:
+    """(T, 1) float32 onset strength.
+
+    librosa.onset.onset_strength runs on a fine grid (hop / sr, 10 ms at 16 kHz) over a dB
+    mel spectrum without clip-relative clipping; each fine value goes to the 30 fps frame
+    whose centre is nearest, and a frame keeps the maximum it receives, so a click's peak
+    survives the downsampling and lands on the frame nearest the click.
+    """
+    import librosa
+
+    power = np.abs(librosa.stft(np.asarray(y, dtype=np.float32), n_fft=n_fft,
+                                hop_length=hop, center=True)) ** 2
+    mel = mel_filterbank(sr, n_fft, n_mels, 0.0, sr / 2.0) @ power
+    db = librosa.power_to_db(mel, ref=1.0, amin=1e-10, top_db=None)
+    env = librosa.onset.onset_strength(S=db, sr=sr, hop_length=hop, n_fft=n_fft, center=True)
+    out = np.zeros(n_frames, dtype=np.float32)
+    if n_frames:
+        idx = np.clip(frame_index(np.arange(env.size) * (hop / sr), fps), 0, n_frames - 1)
+        np.maximum.at(out, idx, env.astype(np.float32))
+    return out[:, None]
