@@ -163,22 +163,26 @@ def build_scene(robots: list[RobotDescription], spacing: float = DEFAULT_SPACING
 # --- environment --------------------------------------------------------------------------
 
 def _add_environment(spec: mujoco.MjSpec) -> None:
-    """Floor, table, lights, sky and the fixed camera."""
-    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
-                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
-                     rgb1=[0.55, 0.65, 0.78], rgb2=[0.12, 0.13, 0.16], width=256, height=256)
+    """Floor, back wall, table, lights and the fixed camera.
+
+    No shadows, reflections or skybox: with software OpenGL (OSMesa) they would cost
+    3-5x the render time of the scene itself.
+    """
     spec.add_texture(name="floor", type=mujoco.mjtTexture.mjTEXTURE_2D,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                      rgb1=[0.32, 0.33, 0.36], rgb2=[0.26, 0.27, 0.30], width=256, height=256)
-    floor_mat = spec.add_material(name="floor", texrepeat=[6, 6], reflectance=0.05)
+    floor_mat = spec.add_material(name="floor", texrepeat=[6, 6])
     floor_mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = "floor"
-    spec.add_material(name="table", rgba=[0.62, 0.45, 0.30, 1.0], reflectance=0.03)
+    spec.add_material(name="table", rgba=[0.62, 0.45, 0.30, 1.0])
+    spec.add_material(name="wall", rgba=[0.58, 0.63, 0.70, 1.0])
     spec.visual.headlight.ambient = [0.25, 0.25, 0.25]
     spec.visual.headlight.diffuse = [0.35, 0.35, 0.35]
 
     world = spec.worldbody
     world.add_geom(name="floor", type=mujoco.mjtGeom.mjGEOM_PLANE, size=[3, 3, 0.05],
                    material="floor", contype=0, conaffinity=0)
+    world.add_geom(name="wall", type=mujoco.mjtGeom.mjGEOM_BOX, size=[3, 0.02, 1.5],
+                   pos=[0, 1.6, 1.5], material="wall", contype=0, conaffinity=0)
     L, D, T = TABLE_SIZE
     table = world.add_body(name="table", pos=[0, 0, TABLE_HEIGHT])
     table.add_geom(name="table_top", type=mujoco.mjtGeom.mjGEOM_BOX, size=[L / 2, D / 2, T / 2],
@@ -189,7 +193,7 @@ def _add_environment(spec: mujoco.MjSpec) -> None:
                        pos=[sx * (L / 2 - 0.05), sy * (D / 2 - 0.05), -T - (TABLE_HEIGHT - T) / 2],
                        material="table", contype=0, conaffinity=0)
     world.add_light(name="key", pos=[-0.6, -0.8, TABLE_HEIGHT + 1.4], dir=[0.4, 0.55, -0.75],
-                    diffuse=[0.75, 0.75, 0.72], castshadow=True)
+                    diffuse=[0.75, 0.75, 0.72], castshadow=False)
     world.add_light(name="fill", pos=[0.8, 0.6, TABLE_HEIGHT + 1.0], dir=[-0.5, -0.4, -0.75],
                     diffuse=[0.30, 0.32, 0.36], castshadow=False)
     pos = np.array([0.0, -0.62, TABLE_HEIGHT + 0.38])
