@@ -1,0 +1,242 @@
+"""`ServoBus`: one serial port speaking one servo protocol through its vendor SDK.
+
+The driver talks ticks and raw register values; radians live in `joints.JointMap`. Every
+SDK call goes through `_call`, which turns a failing port (OSError, SerialException) into
+`BusLost` and never leaves the SDK's port marked busy. Failed replies are counted, never
+raised: one bad packet never kills a control loop.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterable, Mapping
+from dataclasses import asdict, dataclass
+
+import serial
+
+from dyadbot.bus.errors import BusError, BusLost, PortNotFoundError
+from dyadbot.bus.port import tuned_port_class, usb_latency_timer_ms
+from dyadbot.bus.vendor import Vendor
+
+
+@dataclass
+class BusCounters:
+    """Running totals of one bus; `retries` counts repeated attempts, `failed` gave up."""
+
+    transactions: int = 0
+    timeouts: int = 0
+    corrupt: int = 0
+    retries: int = 0
+    failed: int = 0
+
+    def as_dict(self) -> dict[str, int]:
+        return asdict(self)
+
+
+class ServoBus:
+    def __init__(self, vendor: Vendor, port: str, baudrate: int, *, timeout_ms: float = 4.0,
+                 retries: int = 1):
+        self.vendor, self.table, self.path, self.baudrate = vendor, vendor.table, str(port), int(baudrate)
+        self.retries = int(retries)
+        self.counters = BusCounters()
+        self.warnings: list[str] = []
+        self.port = tuned_port_class(vendor.sdk.PortHandler)(self.path)
+        self.port.timeout_ms = float(timeout_ms)
+        self.ph = vendor.make_packet_handler()
+        self._sync_reads: dict[tuple[str, tuple[int, ...]], object] = {}
+        self._sync_writes: dict[str, object] = {}
+        self._ok = vendor.sdk.COMM_SUCCESS
+        self._timeout = vendor.sdk.COMM_RX_TIMEOUT
+
+    # --- port -----------------------------------------------------------------------------
+    def open(self) -> ServoBus:
+        if not os.path.exists(self.path):
+            raise PortNotFoundError(
+                f"serial port {self.path} does not exist; plug in the USB adapter and check the "
+                "name (`ls /dev/ttyUSB* /dev/ttyACM*`), or try the emulator: `dyadbot emulate --robot NAME`"
+            )
+        if self.port.getCFlagBaud(self.baudrate) <= 0:
+            raise BusError(f"baud rate {self.baudrate} is not supported by the {self.table.family} SDK; "
+                           f"use one of {', '.join(str(b) for b in sorted(self.table.baud_codes.values()))}")
+        try:
+            self.port.openPort()
+        except (OSError, serial.SerialException) as e:
+            hint = ("add your user to the 'dialout' group (then log in again)"
+                    if "ermission" in str(e) else "is another program using it?")
+            raise PortNotFoundError(f"cannot open serial port {self.path}: {e}; {hint}") from None
+        latency = usb_latency_timer_ms(self.path)
+        if latency is not None and latency > 1:
+            self.port.timeout_ms = max(self.port.timeout_ms, 2.0 * latency + 2.0)
+            self.warnings.append(
+                f"{self.path}: USB latency timer is {latency} ms, which slows every reply; set it to 1 "
+                f"(echo 1 | sudo tee /sys/bus/usb-serial/devices/{os.path.basename(os.path.realpath(self.path))}/latency_timer)"
+            )
+        return self
+
+    def close(self) -> None:
+        try:
+            if self.port.is_open:
+                self.port.closePort()
+        except (OSError, serial.SerialException):
+            pass
+
+    def set_baudrate(self, baudrate: int) -> bool:
+        """Switch the port's baud rate (for scanning); False when the SDK does not offer it."""
+        if self.port.getCFlagBaud(baudrate) <= 0:
+            return False
+        self._call(self.port.setBaudRate, baudrate)
+        self.baudrate = int(baudrate)
+        return True
+
+    def __enter__(self) -> ServoBus:
+        return self.open()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    @property
+    def byte_time(self) -> float:
+        """Seconds per byte on the wire (8N1: 10 bits per byte)."""
+        return 10.0 / self.baudrate
+
+    def _call(self, fn, *args):
+        try:
+            return fn(*args)
+        except (OSError, serial.SerialException) as e:
+            raise BusLost(f"lost the serial port {self.path} ({e}); is the USB adapter unplugged?") from None
+        except (IndexError, TypeError, ValueError):
+            return None  # the SDK choked on a mangled reply: count it as corrupt
+        finally:
+            self.port.is_using = False
+
+    def _count(self, result) -> bool:
+        self.counters.transactions += 1
+        if result == self._ok:
+            return True
+        if result == self._timeout:
+            self.counters.timeouts += 1
+        else:
+            self.counters.corrupt += 1
+        return False
+
+    def _attempts(self, attempts: int | None) -> int:
+        return 1 + self.retries if attempts is None else max(1, attempts)
+
+    # --- single-servo transactions ----------------------------------------------------------
+    def ping(self, servo_id: int, attempts: int | None = None) -> int | None:
+        """Model number of `servo_id`, or None when it does not answer."""
+        for k in range(self._attempts(attempts)):
+            if k:
+                self.counters.retries += 1
+            out = self._call(self.ph.ping, self.port, servo_id)
+            if out is not None and self._count(out[1]):
+                return int(out[0])
+        self.counters.failed += 1
+        return None
+
+    def broadcast_ping(self) -> dict[int, int] | None:
+        """id → model number for every servo (Dynamixel only; None where unsupported)."""
+        if not self.vendor.broadcast_ping:
+            return None
+        out = self._call(self.ph.broadcastPing, self.port)
+        if out is None:
+            return {}
+        data, result = out
+        self._count(result)
+        return {int(i): int(v[0]) for i, v in data.items()}
+
+    def read(self, servo_id: int, name: str, attempts: int | None = None) -> tuple[int | None, int]:
+        """(value, status error byte) of one register; value is None when no valid reply came."""
+        reg = self.table[name]
+        for k in range(self._attempts(attempts)):
+            if k:
+                self.counters.retries += 1
+            out = self._call(self.ph.readTxRx, self.port, servo_id, reg.address, reg.size)
+            if out is None:
+                self.counters.corrupt += 1
+                continue
+            data, result, error = out
+            if self._count(result):
+                if len(data) >= reg.size:
+                    return reg.from_bytes(data), int(error)
+                self.counters.corrupt += 1
+        self.counters.failed += 1
+        return None, 0
+
+    def write(self, servo_id: int, name: str, value: int, attempts: int | None = None) -> tuple[bool, int]:
+        """Write one register and wait for the status reply: (acknowledged, error byte)."""
+        reg = self.table[name]
+        data = reg.to_bytes(value)
+        for k in range(self._attempts(attempts)):
+            if k:
+                self.counters.retries += 1
+            out = self._call(self.ph.writeTxRx, self.port, servo_id, reg.address, reg.size, data)
+            if out is not None and self._count(out[0]):
+                return True, int(out[1])
+        self.counters.failed += 1
+        return False, 0
+
+    def write_eeprom(self, servo_id: int, name: str, value: int) -> bool:
+        """Write an EEPROM register (torque must be off), unlocking it where the family needs."""
+        lock = self.vendor.eeprom_lock_register
+        if lock:
+            self.write(servo_id, lock, 0)
+        ok, error = self.write(servo_id, name, value)
+        if lock:
+            self.write(servo_id, lock, 1)
+        return ok and not (error & 0x7F)
+
+    # --- group transactions ------------------------------------------------------------------
+    def sync_write(self, name: str, values: Mapping[int, int]) -> bool:
+        """One broadcast packet setting `name` on every servo in `values` (no replies)."""
+        reg = self.table[name]
+        group = self._sync_writes.get(name)
+        if group is None:
+            group = self.vendor.sdk.GroupSyncWrite(self.port, self.ph, reg.address, reg.size)
+            self._sync_writes[name] = group
+        group.clearParam()
+        for servo_id, value in values.items():
+            group.addParam(int(servo_id), reg.to_bytes(value))
+        result = self._call(group.txPacket)
+        return result == self._ok
+
+    def sync_read(self, name: str, ids: Iterable[int]) -> dict[int, int] | None:
+        """One sync-read of `name` from every id: id → value, or None if any reply failed."""
+        reg = self.table[name]
+        key = (name, tuple(int(i) for i in ids))
+        group = self._sync_reads.get(key)
+        if group is None:
+            group = self.vendor.sdk.GroupSyncRead(self.port, self.ph, reg.address, reg.size)
+            for servo_id in key[1]:
+                group.addParam(servo_id)
+            self._sync_reads[key] = group
+        result = self._call(group.txRxPacket)
+        if result is None:
+            self.counters.transactions += 1
+            self.counters.corrupt += 1
+            return None
+        if not self._count(result):
+            return None
+        out: dict[int, int] = {}
+        for servo_id in key[1]:
+            data = group.data_dict.get(servo_id) or []
+            if len(data) < reg.size:
+                self.counters.corrupt += 1
+                return None
+            out[servo_id] = reg.from_bytes(data)
+        return out
+
+    def read_positions_confirmed(self, ids: Iterable[int], tolerance: int = 3,
+                                 attempts: int = 8) -> dict[int, int] | None:
+        """Present positions from two sync reads in a row that agree within `tolerance` ticks
+        (one stray or stale reply can never pass as a pose), or None."""
+        ids = list(ids)
+        previous = None
+        for _ in range(attempts):
+            r = self.sync_read("present_position", ids)
+            if r is None:
+                continue
+            if previous is not None and all(abs(r[i] - previous[i]) <= tolerance for i in ids):
+                return r
+            previous = r
+        return None

@@ -1,0 +1,58 @@
+"""Dynamixel X series over Protocol 2.0 (`dynamixel_sdk`): control table and SDK wiring."""
+
+from __future__ import annotations
+
+import math
+
+import dynamixel_sdk
+
+from dyadbot.bus.control_table import TWOS_COMPLEMENT, ControlTable, Register
+from dyadbot.bus.vendor import PacketSizes, Vendor
+
+RPM = 2 * math.pi / 60.0
+
+TABLE = ControlTable(
+    family="Dynamixel X",
+    protocol="dynamixel2",
+    registers={
+        "model_number": Register(0, 2, eeprom=True),
+        "firmware": Register(6, 1, eeprom=True),
+        "id": Register(7, 1, eeprom=True),
+        "baud_rate": Register(8, 1, eeprom=True),
+        "return_delay": Register(9, 1, eeprom=True),
+        "torque_enable": Register(64, 1),
+        "hardware_error": Register(70, 1),
+        "acceleration_cap": Register(108, 4),  # Profile Acceleration
+        "velocity_cap": Register(112, 4),  # Profile Velocity
+        "goal_position": Register(116, 4, TWOS_COMPLEMENT),
+        "present_velocity": Register(128, 4, TWOS_COMPLEMENT),
+        "present_position": Register(132, 4, TWOS_COMPLEMENT),
+        "present_temperature": Register(146, 1),
+    },
+    baud_codes={0: 9600, 1: 57600, 2: 115200, 3: 1_000_000, 4: 2_000_000, 5: 3_000_000,
+                6: 4_000_000},
+    models={1060: "XL430-W250", 1020: "XM430-W350", 1030: "XM430-W210", 1190: "XL330-M077",
+            1200: "XL330-M288"},
+    velocity_unit=0.229 * RPM,  # Profile Velocity: 0.229 rev/min per unit
+    acceleration_unit=214.577 * 2 * math.pi / 3600.0,  # Profile Acceleration: 214.577 rev/min²
+    velocity_cap_max=32767,
+    acceleration_cap_max=32767,
+)
+
+# Hardware Error Status (70) bits, Dynamixel X e-Manual.
+ERROR_BITS = {0x01: "input voltage error", 0x04: "overheating", 0x08: "motor encoder error",
+              0x10: "electrical shock", 0x20: "overload"}
+
+VENDOR = Vendor(
+    protocol="dynamixel2",
+    table=TABLE,
+    sdk=dynamixel_sdk,
+    make_packet_handler=lambda: dynamixel_sdk.PacketHandler(2.0),
+    # FF FF FD 00 ID LEN_L LEN_H INST ... CRC_L CRC_H = 10; status adds the error byte.
+    packets=PacketSizes(instruction_overhead=10, status_overhead=11, sync_header=4),
+    broadcast_ping=True,
+    health_register="hardware_error",
+    error_bits=ERROR_BITS,
+    alert_bit=0x80,
+    eeprom_lock_register=None,
+)

@@ -1,0 +1,118 @@
+"""One virtual servo for the emulator: a register table that moves toward its goal.
+
+The servo keeps a 256-byte register image laid out by its family's `ControlTable`. Present
+position advances toward the goal at the velocity cap (or the model's top speed) while
+torque is on; with torque off it stays, or follows `external` (a hand moving the joint).
+Every goal it accepts and every torque change is logged with its time, for the tests.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from dyadbot.bus.vendor import Vendor
+
+ACCESS_ERROR_DXL = 7  # Protocol 2.0 error number: access error (e.g. EEPROM with torque on)
+
+
+@dataclass
+class ServoLogs:
+    goals: list[tuple[float, int]] = field(default_factory=list)  # (time, ticks)
+    torque: list[tuple[float, int]] = field(default_factory=list)  # (time, 0/1)
+
+
+class VirtualServo:
+    def __init__(self, vendor: Vendor, servo_id: int, model_number: int, *, baudrate: int = 1_000_000,
+                 position: int = 2048, top_speed: float = 6.0, firmware: int = 45):
+        self.vendor, self.table, self.id = vendor, vendor.table, int(servo_id)
+        self.regs = bytearray(256)
+        self.logs = ServoLogs()
+        self.present = float(position)
+        self.top_speed = top_speed * self.table.ticks_per_rev / (2 * math.pi)  # ticks/s
+        self.external: Callable[[float], float] | None = None  # ticks as a function of time
+        self.alarm = 0  # health bits (see the vendor's error_bits)
+        self.online = True
+        self._last = time.monotonic()
+        code = self.table.baud_code(baudrate)
+        if code is None:
+            raise ValueError(f"{self.table.family} servos have no baud rate {baudrate}")
+        self._set("model_number", model_number)
+        self._set("firmware", firmware)
+        self._set("id", servo_id)
+        self._set("baud_rate", code)
+        self._set("return_delay", 250 if vendor.protocol == "dynamixel2" else 0)
+        self._set("goal_position", position)
+        self._set("present_position", position)
+        if "lock" in self.table.registers:
+            self._set("lock", 1)
+
+    # --- register image --------------------------------------------------------------------
+    def _set(self, name: str, value: int) -> None:
+        reg = self.table[name]
+        self.regs[reg.address: reg.address + reg.size] = bytes(reg.to_bytes(value))
+
+    def get(self, name: str) -> int:
+        reg = self.table[name]
+        return reg.from_bytes(self.regs[reg.address: reg.address + reg.size])
+
+    @property
+    def torque(self) -> bool:
+        return bool(self.get("torque_enable"))
+
+    @property
+    def baudrate(self) -> int:
+        return self.table.baud_codes.get(self.get("baud_rate"), 0)
+
+    @property
+    def return_delay_s(self) -> float:
+        return self.get("return_delay") * self.table.return_delay_unit_us * 1e-6
+
+    def error_byte(self) -> int:
+        if not self.alarm:
+            return 0
+        return self.vendor.alert_bit or self.alarm
+
+    # --- motion -----------------------------------------------------------------------------
+    def update(self, now: float | None = None) -> None:
+        now = time.monotonic() if now is None else now
+        dt, self._last = max(0.0, now - self._last), now
+        if self.torque:
+            cap = self.get("velocity_cap") * self.table.velocity_unit * self.table.ticks_per_rev / (2 * math.pi)
+            speed = min(cap, self.top_speed) if cap > 0 else self.top_speed
+            err = self.get("goal_position") - self.present
+            self.present += max(-speed * dt, min(speed * dt, err))
+        elif self.external is not None:
+            self.present = float(self.external(now))
+        self._set("present_position", int(round(self.present)))
+        self._set(self.vendor.health_register, self.alarm)
+
+    def trip(self, bits: int) -> None:
+        """Raise an alarm (e.g. overload): the servo drops torque, as real ones do."""
+        self.alarm |= bits
+        self._set("torque_enable", 0)
+        self.logs.torque.append((time.monotonic(), 0))
+
+    # --- bus access ---------------------------------------------------------------------------
+    def read(self, address: int, length: int, now: float) -> bytes:
+        self.update(now)
+        return bytes(self.regs[address: address + length])
+
+    def write(self, address: int, data: bytes, now: float) -> int:
+        """Apply a write; returns the Protocol 2.0 error number (0 = accepted)."""
+        self.update(now)
+        torque = self.table["torque_enable"]
+        if self.vendor.protocol == "dynamixel2" and address < torque.address and self.torque:
+            return ACCESS_ERROR_DXL
+        end = address + len(data)
+        self.regs[address:end] = data
+        goal = self.table["goal_position"]
+        if address <= goal.address < end:
+            self.logs.goals.append((now, self.get("goal_position")))
+        if address <= torque.address < end:
+            if self.alarm:
+                self._set("torque_enable", 0)
+            self.logs.torque.append((now, self.get("torque_enable")))
+        return 0

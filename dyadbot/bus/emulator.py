@@ -1,0 +1,296 @@
+"""A byte-level servo bus emulator on a pseudo-terminal.
+
+`BusEmulator` opens a pty pair and serves the master side from a background thread; any
+program, the vendor SDKs included, opens the slave path exactly as it would /dev/ttyUSB0.
+Virtual servos (`emulated_servo.VirtualServo`) answer Dynamixel Protocol 2.0 or Feetech
+SCS/STS packets byte for byte. Servos only answer when the port's baud rate (read from the
+pty's termios) matches their own, as on a real bus.
+
+Options: `wire_timing` delays replies by the time the bytes would take on the wire at the
+port's baud rate (plus each servo's Return Delay Time), with the wire shared by requests
+and replies. `FaultPlan` drops, corrupts or delays replies at random; `remove_servo`,
+`trip` and `vanish` make a servo disappear, raise an overload, or close the whole port.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import heapq
+import os
+import random
+import select
+import struct
+import threading
+import time
+import tty
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+
+from dyadbot.bus import frames_dynamixel, frames_feetech
+from dyadbot.bus.emulated_servo import VirtualServo
+from dyadbot.bus.vendor import Vendor, vendor_for
+
+TCGETS2 = 0x802C542A  # Linux ioctl: termios2 with the actual baud rate
+BROADCAST = 0xFE
+PING, READ, WRITE, REBOOT, SYNC_READ, SYNC_WRITE = 0x01, 0x02, 0x03, 0x08, 0x82, 0x83
+
+
+@dataclass
+class FaultPlan:
+    """Random faults applied to each reply packet, from a seeded generator."""
+
+    drop_rate: float = 0.0
+    corrupt_rate: float = 0.0
+    late_rate: float = 0.0
+    late_s: float = 0.05
+    seed: int = 0
+
+
+@dataclass
+class EmulatorStats:
+    instructions: int = 0
+    replies: int = 0
+    dropped: int = 0
+    corrupted: int = 0
+    late: int = 0
+    ignored_baud: int = 0
+
+
+def port_baudrate(fd: int) -> int:
+    """The baud rate last set on a pty (either side), via termios2."""
+    buf = bytearray(44)
+    try:
+        fcntl.ioctl(fd, TCGETS2, buf)
+    except OSError:
+        return 0
+    return struct.unpack_from("I", buf, 40)[0]  # c_ospeed
+
+
+class BusEmulator:
+    def __init__(self, protocol: str, servos: Iterable[VirtualServo], *, wire_timing: bool = False,
+                 faults: FaultPlan | None = None):
+        self.vendor: Vendor = vendor_for(protocol)
+        self.frames = frames_dynamixel if protocol == "dynamixel2" else frames_feetech
+        self.servos: dict[int, VirtualServo] = {s.id: s for s in servos}
+        self.wire_timing = wire_timing
+        self.faults = faults or FaultPlan()
+        self.stats = EmulatorStats()
+        self._rng = random.Random(self.faults.seed)
+        self._master, self._slave = os.openpty()
+        tty.setraw(self._slave)
+        self.path = os.ttyname(self._slave)
+        self._wake_r, self._wake_w = os.pipe()
+        self._buffer = bytearray()
+        self._pending: list[tuple[float, int, bytes]] = []  # (send at, seq, bytes)
+        self._seq = 0
+        self._wire_free = 0.0
+        self._running = False
+        self._vanish = False
+        self._thread: threading.Thread | None = None
+        self.vanished_at: float | None = None
+
+    # --- construction helpers ----------------------------------------------------------------
+    @classmethod
+    def for_robot(cls, robot, *, positions: Mapping[str, float] | None = None, wire_timing: bool = False,
+                  faults: FaultPlan | None = None, missing_ids: Iterable[int] = (),
+                  model_number: int | None = None, baudrate: int | None = None) -> BusEmulator:
+        """An emulator with one virtual servo per joint of a RobotDescription.
+
+        `positions` (radians by joint name, default the rest pose) uses robot.toml's zero
+        ticks and directions, i.e. an uncalibrated robot."""
+        vendor = vendor_for(robot.bus.protocol)
+        missing = set(missing_ids)
+        servos = []
+        for j in robot.joints:
+            if j.id in missing:
+                continue
+            q = (positions or {}).get(j.name, j.rest)
+            servos.append(VirtualServo(
+                vendor, j.id, robot.servo.model_number if model_number is None else model_number,
+                baudrate=baudrate or robot.bus.baudrate, position=j.to_ticks(q, robot.servo.ticks_per_rev),
+                top_speed=robot.servo.no_load_speed))
+        return cls(robot.bus.protocol, servos, wire_timing=wire_timing, faults=faults)
+
+    def servo(self, servo_id: int) -> VirtualServo:
+        return self.servos[servo_id]
+
+    # --- lifecycle ----------------------------------------------------------------------------
+    def start(self) -> BusEmulator:
+        self._running = True
+        self._thread = threading.Thread(target=self._serve, name=f"emulator {self.path}", daemon=True)
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._running = False
+        self._wake()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+        self._close_fds()
+        for fd in (self._wake_r, self._wake_w):
+            with contextlib.suppress(OSError):
+                os.close(fd)
+
+    def __enter__(self) -> BusEmulator:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    # --- fault injection ----------------------------------------------------------------------
+    def remove_servo(self, servo_id: int) -> None:
+        """The servo stops answering (cable pulled, power lost)."""
+        self.servos[servo_id].online = False
+
+    def trip(self, servo_id: int, bits: int = 0x20) -> None:
+        """Raise an alarm on a servo (default: overload); it drops torque."""
+        self.servos[servo_id].trip(bits)
+
+    def vanish(self) -> None:
+        """Close the pseudo-terminal: the whole port disappears."""
+        self._vanish = True
+        self._wake()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+
+    # --- serving -------------------------------------------------------------------------------
+    def _wake(self) -> None:
+        with contextlib.suppress(OSError):
+            os.write(self._wake_w, b"x")
+
+    def _close_fds(self) -> None:
+        for name in ("_master", "_slave"):
+            fd = getattr(self, name)
+            if fd is not None:
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+                setattr(self, name, None)
+
+    def _serve(self) -> None:
+        while self._running:
+            if self._vanish:
+                self._close_fds()
+                self.vanished_at = time.monotonic()
+                return
+            now = time.monotonic()
+            wait = max(0.0, self._pending[0][0] - now) if self._pending else 0.2
+            try:
+                readable, _, _ = select.select([self._master, self._wake_r], [], [], wait)
+            except (OSError, ValueError):
+                return
+            if self._wake_r in readable:
+                os.read(self._wake_r, 64)
+            if self._master in readable:
+                try:
+                    data = os.read(self._master, 4096)
+                except OSError:
+                    data = b""
+                if data:
+                    self._buffer.extend(data)
+                    self._handle(time.monotonic())
+            self._flush_due()
+
+    def _flush_due(self) -> None:
+        now = time.monotonic()
+        while self._pending and self._pending[0][0] <= now:
+            _, _, data = heapq.heappop(self._pending)
+            with contextlib.suppress(OSError):
+                os.write(self._master, data)
+
+    def _send(self, at: float, data: bytes) -> None:
+        self._seq += 1
+        heapq.heappush(self._pending, (at, self._seq, data))
+
+    def _handle(self, arrived: float) -> None:
+        baud = port_baudrate(self._master)
+        byte_time = 10.0 / baud if baud else 0.0
+        for ins in self.frames.parse(self._buffer):
+            self.stats.instructions += 1
+            wire_end = max(arrived, self._wire_free) + ins.size * byte_time if self.wire_timing else arrived
+            replies = self._execute(ins, baud, arrived)
+            t = wire_end
+            for servo, packet in replies:
+                if self.wire_timing:
+                    t += servo.return_delay_s + len(packet) * byte_time
+                self._reply(t, packet)
+            self._wire_free = t if self.wire_timing else arrived
+
+    def _reply(self, at: float, packet: bytes) -> None:
+        f, rng = self.faults, self._rng
+        self.stats.replies += 1
+        if f.drop_rate and rng.random() < f.drop_rate:
+            self.stats.dropped += 1
+            return
+        if f.corrupt_rate and rng.random() < f.corrupt_rate:
+            self.stats.corrupted += 1
+            data = bytearray(packet)
+            data[rng.randrange(len(data))] ^= 1 << rng.randrange(8)
+            packet = bytes(data)
+        if f.late_rate and rng.random() < f.late_rate:
+            self.stats.late += 1
+            at += f.late_s
+        self._send(at, packet)
+
+    # --- instructions --------------------------------------------------------------------------
+    def _answering(self, servo_id: int, baud: int) -> VirtualServo | None:
+        servo = self.servos.get(servo_id)
+        if servo is None or not servo.online:
+            return None
+        if servo.baudrate != baud:
+            self.stats.ignored_baud += 1
+            return None
+        return servo
+
+    def _status(self, servo: VirtualServo, error: int = 0, params: bytes = b"") -> tuple[VirtualServo, bytes]:
+        return servo, self.frames.status_packet(servo.id, error | servo.error_byte(), params)
+
+    def _execute(self, ins, baud: int, now: float) -> list[tuple[VirtualServo, bytes]]:
+        dxl = self.vendor.protocol == "dynamixel2"
+        p = ins.params
+        out: list[tuple[VirtualServo, bytes]] = []
+        if ins.instruction in (SYNC_READ, SYNC_WRITE):
+            if dxl:
+                addr, length, rest = p[0] | (p[1] << 8), p[2] | (p[3] << 8), p[4:]
+            else:
+                addr, length, rest = p[0], p[1], p[2:]
+            if ins.instruction == SYNC_READ:
+                for servo_id in rest:
+                    servo = self._answering(servo_id, baud)
+                    if servo is not None:
+                        out.append(self._status(servo, 0, servo.read(addr, length, now)))
+            else:
+                step = 1 + length
+                for k in range(0, len(rest) - step + 1, step):
+                    servo = self._answering(rest[k], baud)
+                    if servo is not None:
+                        servo.write(addr, bytes(rest[k + 1: k + step]), now)
+            return out
+        targets = sorted(self.servos) if ins.servo_id == BROADCAST else [ins.servo_id]
+        for servo_id in targets:
+            servo = self._answering(servo_id, baud)
+            if servo is None:
+                continue
+            reply = self._single(servo, ins.instruction, p, now, dxl)
+            if reply is not None and (ins.servo_id != BROADCAST or ins.instruction == PING):
+                out.append(reply)
+        return out
+
+    def _single(self, servo: VirtualServo, instruction: int, p: bytes, now: float, dxl: bool):
+        if instruction == PING:
+            if dxl:
+                model = servo.get("model_number")
+                return self._status(servo, 0, bytes([model & 0xFF, model >> 8, servo.get("firmware")]))
+            return self._status(servo)
+        if instruction == READ:
+            addr, length = (p[0] | (p[1] << 8), p[2] | (p[3] << 8)) if dxl else (p[0], p[1])
+            return self._status(servo, 0, servo.read(addr, length, now))
+        if instruction == WRITE:
+            addr, data = (p[0] | (p[1] << 8), p[2:]) if dxl else (p[0], p[1:])
+            error = servo.write(addr, bytes(data), now)
+            return self._status(servo, error if dxl else 0)
+        if instruction == REBOOT and dxl:
+            servo.alarm = 0
+            servo.write(self.vendor.table["torque_enable"].address, b"\x00", now)
+            return self._status(servo)
+        return self._status(servo, 2 if dxl else 0)  # instruction error

@@ -1,0 +1,66 @@
+"""Feetech STS3215 (SCS/STS protocol, `scservo_sdk` from feetech-servo-sdk): table and wiring.
+
+The PyPI SDK offers `PacketHandler(0)` (0 = little-endian words, as the STS series uses)
+and the group sync classes, but no `sms_sts` convenience class, so everything here goes
+through the generic packet handler. Positions use sign-magnitude with the sign in bit 15.
+"""
+
+from __future__ import annotations
+
+import math
+
+import scservo_sdk
+
+from dyadbot.bus.control_table import SIGN_MAGNITUDE, ControlTable, Register
+from dyadbot.bus.vendor import PacketSizes, Vendor
+
+STEP = 2 * math.pi / 4096  # rad per encoder step
+
+TABLE = ControlTable(
+    family="Feetech STS",
+    protocol="feetech_sts",
+    registers={
+        "firmware": Register(0, 1, eeprom=True),
+        "model_number": Register(3, 2, eeprom=True),
+        "id": Register(5, 1, eeprom=True),
+        "baud_rate": Register(6, 1, eeprom=True),
+        "return_delay": Register(7, 1, eeprom=True),
+        "torque_enable": Register(40, 1),
+        "acceleration_cap": Register(41, 1),  # Acceleration, 100 step/s² per unit
+        "goal_position": Register(42, 2, SIGN_MAGNITUDE),
+        "goal_time": Register(44, 2),
+        "velocity_cap": Register(46, 2),  # Goal Speed, step/s
+        "lock": Register(55, 1),
+        "present_position": Register(56, 2, SIGN_MAGNITUDE),
+        "present_velocity": Register(58, 2, SIGN_MAGNITUDE),
+        "present_load": Register(60, 2, SIGN_MAGNITUDE),
+        "present_voltage": Register(62, 1),
+        "present_temperature": Register(63, 1),
+        "status": Register(65, 1),
+    },
+    baud_codes={0: 1_000_000, 1: 500_000, 2: 250_000, 3: 128_000, 4: 115_200, 6: 57_600,
+                7: 38_400},
+    models={777: "STS3215"},
+    velocity_unit=STEP,
+    acceleration_unit=100 * STEP,
+    velocity_cap_max=32767,
+    acceleration_cap_max=254,
+)
+
+# Status error byte / Status register (65) bits.
+ERROR_BITS = {0x01: "input voltage error", 0x02: "angle sensor error", 0x04: "overheating",
+              0x08: "over-current", 0x20: "overload"}
+
+VENDOR = Vendor(
+    protocol="feetech_sts",
+    table=TABLE,
+    sdk=scservo_sdk,
+    make_packet_handler=lambda: scservo_sdk.PacketHandler(0),
+    # FF FF ID LEN INST ... CHK = 5; status FF FF ID LEN ERR ... CHK = 6.
+    packets=PacketSizes(instruction_overhead=5, status_overhead=6, sync_header=2),
+    broadcast_ping=False,
+    health_register="status",
+    error_bits=ERROR_BITS,
+    alert_bit=0,
+    eeprom_lock_register="lock",
+)

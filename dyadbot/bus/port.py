@@ -1,0 +1,61 @@
+"""The SDKs' PortHandler, tuned for a control loop.
+
+Both SDKs ship the same PortHandler design: a non-blocking pyserial port polled in a busy
+loop, a wall-clock timer, and a reply timeout that assumes the 16 ms FTDI latency timer.
+The subclass made here keeps the SDK's packet code untouched and changes only the waiting:
+
+- waits for reply bytes in `select` (no busy loop, the GIL is free for the other bus);
+- times with the monotonic clock;
+- reply timeout = wire time of the expected reply + `timeout_ms` (configurable);
+- `clearPort` empties the input buffer on both SDKs (scservo_sdk's version only flushes
+  output, so a late reply could otherwise be taken for the answer to the next request).
+"""
+
+from __future__ import annotations
+
+import os
+import select
+import time
+from pathlib import Path
+
+_CACHE: dict[type, type] = {}
+
+
+def tuned_port_class(base: type) -> type:
+    """A subclass of an SDK `PortHandler` class with the waiting behaviour described above."""
+    if base in _CACHE:
+        return _CACHE[base]
+
+    class TunedPort(base):  # type: ignore[misc, valid-type]
+        timeout_ms: float = 4.0
+
+        def getCurrentTime(self) -> float:  # noqa: N802 - SDK API
+            return time.monotonic() * 1000.0
+
+        def setPacketTimeout(self, packet_length) -> None:  # noqa: N802 - SDK API
+            self.packet_start_time = self.getCurrentTime()
+            self.packet_timeout = self.tx_time_per_byte * packet_length + self.timeout_ms
+
+        def clearPort(self) -> None:  # noqa: N802 - SDK API
+            self.ser.reset_input_buffer()
+
+        def readPort(self, length):  # noqa: N802 - SDK API
+            if not self.ser.in_waiting:
+                remaining = self.packet_timeout - (self.getCurrentTime() - self.packet_start_time)
+                if remaining > 0:
+                    select.select([self.ser.fileno()], [], [], remaining / 1000.0)
+            return self.ser.read(length)
+
+    TunedPort.__name__ = f"Tuned{base.__name__}"
+    _CACHE[base] = TunedPort
+    return TunedPort
+
+
+def usb_latency_timer_ms(port_path: str) -> int | None:
+    """The Linux USB-serial latency timer of a /dev/ttyUSBn port, or None when unknown."""
+    try:
+        name = Path(os.path.realpath(port_path)).name
+        text = Path(f"/sys/bus/usb-serial/devices/{name}/latency_timer").read_text()
+        return int(text.strip())
+    except (OSError, ValueError):
+        return None

@@ -1,0 +1,40 @@
+"""`StopControl`: the stop requests and faults shared by every bus of one run.
+
+Requests only escalate: "rest" (ease to the rest pose, then torque off) can become "hold"
+(brake to a standstill where the joints are, then torque off), never the other way.
+"""
+
+from __future__ import annotations
+
+import threading
+
+REST, HOLD = "rest", "hold"
+_RANK = {None: 0, REST: 1, HOLD: 2}
+
+
+class StopControl:
+    def __init__(self, stop_others_on_fault: bool = True):
+        self.stop_others_on_fault = stop_others_on_fault
+        self.mode: str | None = None
+        self.reason = ""
+        self.faults: dict[str, str] = {}
+        self.interrupted = False
+        self._lock = threading.Lock()
+
+    def request(self, mode: str, reason: str) -> None:
+        with self._lock:
+            if _RANK[mode] > _RANK[self.mode]:
+                self.mode = mode
+                if not self.reason:
+                    self.reason = reason
+
+    def fault(self, robot: str, message: str) -> None:
+        """Record a persistent fault of one robot; by default the others stop too."""
+        with self._lock:
+            self.faults.setdefault(robot, message)
+        if self.stop_others_on_fault:
+            self.request(HOLD, f"fault on {robot}")
+
+    @property
+    def first_fault(self) -> str | None:
+        return next(iter(self.faults.values()), None)

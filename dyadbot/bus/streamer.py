@@ -1,0 +1,362 @@
+"""`RobotStreamer`: the control loop of one robot on one bus.
+
+Lifecycle: `read_start_pose` (two agreeing reads, inside the limits) → `arm` (servo-side
+caps, goal = present, torque on) → `run(clock, plan)`: every tick take the planned target,
+pass it through the `Limiter`, sync-write the goals, sync-read the present positions (with
+retries while the tick has time), check one servo's health, and watch for persistent
+faults. Every way out of `run` — the plan's end, a stop request, a fault, a lost port, an
+exception — goes through a soft stop (ease to rest, or brake and hold) and torque off.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dyadbot.bus.clock import DeadlineClock
+from dyadbot.bus.connect import RobotBus
+from dyadbot.bus.errors import BusError, BusFault, BusLost
+from dyadbot.bus.limiter import Limiter
+from dyadbot.bus.profile import min_jerk, min_jerk_duration
+from dyadbot.bus.stop import HOLD, REST, StopControl
+from dyadbot.bus.telemetry import TickStats
+
+
+@dataclass(frozen=True)
+class StreamSettings:
+    rate_hz: float = 100.0
+    move_fraction: float = 0.5  # startup and ease-to-rest moves use this share of the caps
+    min_move_s: float = 0.5  # shortest startup / ease-to-rest move
+    fault_after_s: float = 0.15  # no valid read for this long = persistent fault
+    health_every: int = 5  # ticks between round-robin health reads (0 = off)
+    servo_cap_margin: float = 1.25  # servo-side velocity/acceleration caps, × robot.toml caps
+    settle_s: float = 0.5  # wait at most this long for the rest pose before torque off
+    settle_tol: float = 0.03  # rad
+    max_step: float | None = None  # rad per tick; default max_velocity / rate
+    keep_commands: bool = False  # keep every commanded position in the result (tests)
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+@dataclass
+class Plan:
+    """Targets per tick: (N, J) positions and velocities; the trajectory starts at `start`."""
+
+    positions: np.ndarray
+    velocities: np.ndarray
+    start: int
+
+    @classmethod
+    def build(cls, q_start: np.ndarray, startup_s: float, trajectory: np.ndarray, dt: float) -> Plan:
+        n0 = max(1, int(math.ceil(startup_s / dt)))
+        startup = min_jerk(q_start, trajectory[0], n0 * dt, np.arange(n0) * dt)
+        pos = np.vstack([startup, trajectory])
+        vel = np.vstack([np.zeros((1, pos.shape[1])), np.diff(pos, axis=0) / dt])
+        return cls(pos, vel, n0)
+
+
+@dataclass
+class RobotResult:
+    robot: str
+    port: str
+    ticks: int = 0
+    trajectory_start: int = 0
+    trajectory_ticks: int = 0
+    completed: bool = False
+    stop_mode: str | None = None
+    stop_reason: str = ""
+    fault: str | None = None
+    fault_time: float | None = None
+    stop_time: float | None = None  # when torque off was sent
+    torque_off: list[int] = field(default_factory=list)
+    unanswered: list[int] = field(default_factory=list)
+    commands: list[list[float]] = field(default_factory=list)
+    telemetry: dict = field(default_factory=dict)
+    bus: dict = field(default_factory=dict)
+    error: BaseException | None = None
+
+
+class RobotStreamer:
+    def __init__(self, rb: RobotBus, settings: StreamSettings, control: StopControl):
+        self.rb, self.settings, self.control = rb, settings, control
+        self.name = rb.robot.name
+        self.bus, self.jm = rb.bus, rb.joints
+        self.ids = list(self.jm.ids)
+        self.stats = TickStats(settings.dt)
+        self.result = RobotResult(self.name, rb.port)
+        self.limiter = Limiter(self.jm.lower, self.jm.upper, self.jm.vmax, self.jm.amax, settings.dt,
+                               settings.max_step)
+        self.present_ticks: dict[int, int] = {}
+        self.total_s = 0.0
+        self._lost = False
+        self._last_cmd: list[float] | None = None
+
+    # --- before the run ------------------------------------------------------------------------
+    def read_start_pose(self) -> np.ndarray:
+        """Present positions (rad) from two agreeing sync reads; refuses a pose outside limits."""
+        r = self.bus.read_positions_confirmed(self.ids)
+        if r is not None:
+            self.present_ticks = r
+            q = self.jm.to_radians(r)
+            self._check_inside_limits(q)
+            return q
+        raise BusError(f"could not read the present positions of {self.name} on {self.rb.port} "
+                       "reliably; check the cable, or raise [bus] timeout_ms in robot.toml")
+
+    def _check_inside_limits(self, q: np.ndarray) -> None:
+        tol = np.maximum(self.jm.vmax * self.settings.dt, 0.02)
+        for k, name in enumerate(self.jm.names):
+            if q[k] < self.jm.lower[k] - tol[k] or q[k] > self.jm.upper[k] + tol[k]:
+                raise BusError(
+                    f"{self.name} joint {name!r} is at {q[k]:+.3f} rad, outside its limits "
+                    f"[{self.jm.lower[k]:+.3f}, {self.jm.upper[k]:+.3f}]; move it into range by hand "
+                    f"(torque is off) or recalibrate with `dyadbot calibrate --robot {self.name}`"
+                )
+
+    def arm(self) -> None:
+        """Servo-side caps as a backstop, goal = present (no snap), then torque on."""
+        s, t = self.settings, self.bus.table
+        self.bus.sync_write("velocity_cap", {i: t.velocity_raw(v * s.servo_cap_margin)
+                                             for i, v in zip(self.ids, self.jm.vmax, strict=True)})
+        self.bus.sync_write("acceleration_cap", {
+            i: 0 if a * s.servo_cap_margin > t.acceleration_cap_max * t.acceleration_unit
+            else t.acceleration_raw(a * s.servo_cap_margin) for i, a in zip(self.ids, self.jm.amax, strict=True)})
+        self._set_return_delay()
+        self.bus.sync_write("goal_position", self.present_ticks)
+        refused = [i for i in self.ids if not self.bus.write(i, "torque_enable", 1, attempts=3)[0]]
+        if refused:
+            self.torque_off()
+            raise BusFault(f"{self.jm.labels(refused)} of {self.name} did not acknowledge torque on; "
+                           "torque is off again — check those servos' power and cables")
+
+    def _set_return_delay(self) -> None:
+        want = int(round(self.rb.robot.bus.return_delay_us / self.bus.table.return_delay_unit_us))
+        for i in self.ids:
+            value, _ = self.bus.read(i, "return_delay", attempts=2)
+            torque, _ = self.bus.read(i, "torque_enable", attempts=2)
+            if value is not None and value != want and torque == 0:
+                self.bus.write_eeprom(i, "return_delay", want)
+
+    def startup_duration(self, q_start: np.ndarray, first: np.ndarray) -> float:
+        s = self.settings
+        return min_jerk_duration(self.limiter_clamp(q_start), self.limiter_clamp(first),
+                                 self.jm.vmax, self.jm.amax, s.move_fraction, s.min_move_s)
+
+    def limiter_clamp(self, q) -> np.ndarray:
+        return np.clip(np.asarray(q, dtype=float), self.jm.lower, self.jm.upper)
+
+    # --- the loop --------------------------------------------------------------------------------
+    def run(self, clock: DeadlineClock, plan: Plan, q_start: np.ndarray) -> RobotResult:
+        res = self.result
+        res.trajectory_start = plan.start
+        res.trajectory_ticks = len(plan.positions) - plan.start
+        self.total_s = len(plan.positions) * clock.dt
+        try:
+            self._loop(clock, plan, q_start)
+        except BusLost as e:
+            self._lost = True
+            self._fault(str(e))
+        except BaseException as e:  # a bug: stop safely, then let the caller re-raise it
+            res.error = e
+            self._fault(f"internal error in the {self.name} control loop: {e!r}")
+            self._emergency_hold()
+        finally:
+            self._finish()
+        return res
+
+    def _loop(self, clock: DeadlineClock, plan: Plan, q_start: np.ndarray) -> None:
+        s, res, bus = self.settings, self.result, self.bus
+        self.limiter.reset(q_start)
+        stop_mode: str | None = None
+        stop_pos = stop_vel = None
+        stop_k0 = 0
+        settle_until = None
+        last_ok = time.monotonic()
+        faulted = False
+        health_k = 0
+        k = 0
+        while True:
+            k_run, t_start = clock.wait(k)
+            if k_run > k:
+                self.stats.missed += k_run - k
+            k = k_run
+            self.stats.starts.append(t_start)
+
+            # what to aim at
+            wanted = self.control.mode if not faulted else HOLD
+            if stop_mode is None and wanted is None and k >= len(plan.positions):
+                res.completed = True
+                wanted = REST
+                res.stop_reason = "end of trajectory"
+            if wanted is not None and (stop_mode is None or (wanted == HOLD and stop_mode == REST)):
+                stop_mode, stop_k0 = wanted, k
+                res.stop_mode = stop_mode
+                res.stop_reason = res.stop_reason or self.control.reason or "stop requested"
+                stop_pos, stop_vel = self._stop_plan(stop_mode)
+                settle_until = None
+            if stop_mode is None:
+                target, velocity = plan.positions[k], plan.velocities[k]
+            elif k - stop_k0 < len(stop_pos):
+                target, velocity = stop_pos[k - stop_k0], stop_vel[k - stop_k0]
+            else:  # the stop move is over: hold its last point
+                target, velocity = stop_pos[-1], None
+
+            cmd = self.limiter.step(target, velocity)
+            bus.sync_write("goal_position", self.jm.to_ticks(cmd))
+            if s.keep_commands:
+                res.commands.append(cmd)
+            res.ticks += 1
+
+            if stop_mode is not None and k - stop_k0 >= len(stop_pos) - 1 and self.limiter.at_rest:
+                if stop_mode == HOLD:
+                    return
+                if settle_until is None:
+                    settle_until = time.monotonic() + s.settle_s
+                if time.monotonic() >= settle_until or self._settled(stop_pos[-1]):
+                    return
+
+            if not faulted:
+                if self._read_present(clock, k):
+                    last_ok = time.monotonic()
+                elif time.monotonic() - last_ok > s.fault_after_s:
+                    faulted = True
+                    self._fault(self._diagnose())
+                if not faulted and s.health_every and k % s.health_every == 0:
+                    alarm = self._check_health(self.ids[health_k % len(self.ids)])
+                    health_k += 1
+                    if alarm:
+                        faulted = True
+                        self._fault(alarm)
+            self._last_cmd = cmd
+            k += 1
+
+    def _stop_plan(self, mode: str) -> tuple[np.ndarray, np.ndarray]:
+        s = self.settings
+        if mode == HOLD:
+            p = np.array([self.limiter.stopping_point()])
+            return p, np.zeros_like(p)
+        q = np.array(self.limiter.q)
+        duration = min_jerk_duration(q, self.jm.rest, self.jm.vmax, self.jm.amax, s.move_fraction, s.min_move_s)
+        n = max(2, int(math.ceil(duration / s.dt)) + 1)
+        pos = min_jerk(q, self.jm.rest, (n - 1) * s.dt, np.arange(n) * s.dt)
+        vel = np.vstack([np.zeros((1, pos.shape[1])), np.diff(pos, axis=0) / s.dt])
+        return pos, vel
+
+    def _settled(self, rest: np.ndarray) -> bool:
+        if not self.present_ticks:
+            return False
+        return bool(np.max(np.abs(self.jm.to_radians(self.present_ticks) - rest)) < self.settings.settle_tol)
+
+    def _read_present(self, clock: DeadlineClock, k: int) -> bool:
+        """One sync read, retried while the tick still has time; updates telemetry."""
+        bus = self.bus
+        budget_end = clock.deadline(k + 1)
+        attempt = 0
+        while True:
+            t0 = time.monotonic()
+            r = bus.sync_read("present_position", self.ids)
+            if r is not None:
+                self.present_ticks = r
+                if self._last_cmd is not None:
+                    err = np.abs(self.jm.to_radians(r) - np.asarray(self._last_cmd))
+                    self.stats.errors.append(float(err.max()))
+                return True
+            spent = time.monotonic() - t0
+            attempt += 1
+            if attempt > bus.retries or time.monotonic() + spent > budget_end:
+                self.stats.reads_failed += 1
+                return False
+            self.stats.read_retries += 1
+            bus.counters.retries += 1
+
+    def _check_health(self, servo_id: int) -> str | None:
+        vendor = self.bus.vendor
+        for _ in range(2):  # an alarm must be seen twice in a row (a stray late reply is not one)
+            value, error = self.bus.read(servo_id, vendor.health_register, attempts=1)
+            if value is None:
+                return None
+            alarm = vendor.describe_alarm(error, value)
+            if not alarm:
+                return None
+        return (f"{self.jm.joint_label(servo_id)} of {self.name} reports {alarm}; the robots were "
+                "stopped — remove the cause (a jam, a heavy load, low supply voltage), then power-cycle the servo")
+
+    def _diagnose(self) -> str:
+        """Which servos stopped answering (after reads failed for fault_after_s)."""
+        missing = [i for i in self.ids if self.bus.ping(i, attempts=2) is None]
+        port = self.rb.port
+        if missing and len(missing) < len(self.ids):
+            return (f"{self.jm.labels(missing)} of {self.name} stopped answering on {port}; the robots "
+                    "were stopped — check that servo's cable and power")
+        if missing:
+            return (f"no servo of {self.name} answers on {port} any more; the robots were stopped — "
+                    "check the bus power and the cable to the USB adapter")
+        return (f"present-position reads of {self.name} on {port} kept failing for "
+                f"{self.settings.fault_after_s:.2f} s although every servo answers pings; the robots were "
+                "stopped — check for a loose connector or electrical noise, or raise [bus] timeout_ms")
+
+    # --- stopping -----------------------------------------------------------------------------------
+    def _fault(self, message: str) -> None:
+        if self.result.fault is None:
+            self.result.fault = message
+            self.result.fault_time = time.monotonic()
+        self.control.fault(self.name, message)
+
+    def _emergency_hold(self) -> None:
+        """After an exception: hold the last goal (no new motion) before torque goes off."""
+        if self._last_cmd is not None and not self._lost:
+            try:
+                self.bus.sync_write("goal_position", self.jm.to_ticks(self._last_cmd))
+            except BusLost:
+                self._lost = True
+
+    def _finish(self) -> None:
+        res = self.result
+        if self._lost:
+            self._reopen()
+        if not self._lost:
+            try:
+                self.torque_off()
+            except BusLost as e:
+                self._lost = True
+                self._fault(str(e))
+        if self._lost:
+            res.unanswered = list(self.ids)
+            if res.fault and "torque" not in res.fault:
+                res.fault += ("; the servos could not be reached to turn torque off — they hold their "
+                              "last position: switch their power off")
+        window = self.stats.window()
+        res.telemetry = window
+        res.bus = self.bus.counters.as_dict()
+
+    def _reopen(self) -> None:
+        """A vanished port may come back (USB glitch): try for a moment to turn torque off."""
+        deadline = time.monotonic() + 0.3
+        while time.monotonic() < deadline:
+            self.bus.close()
+            try:
+                self.bus.open()
+                self._lost = False
+                return
+            except BusError:
+                time.sleep(0.05)
+
+    def torque_off(self) -> None:
+        """Torque off on every servo that answers; records which confirmed and which did not."""
+        bus, res = self.bus, self.result
+        off = {i: 0 for i in self.ids}
+        for _ in range(2):
+            bus.sync_write("torque_enable", off)
+        res.stop_time = time.monotonic()
+        res.torque_off, res.unanswered = [], []
+        for i in self.ids:
+            value, _ = bus.read(i, "torque_enable", attempts=2)
+            if value is not None and value != 0:
+                ok, _ = bus.write(i, "torque_enable", 0, attempts=3)
+                value = 0 if ok else None
+            (res.torque_off if value == 0 else res.unanswered).append(i)

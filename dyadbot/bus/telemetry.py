@@ -1,0 +1,68 @@
+"""Run telemetry per robot: achieved rate, period jitter, missed deadlines, retries, and the
+error between the commanded and the present position; JSON lines and a one-line status."""
+
+from __future__ import annotations
+
+import json
+from array import array
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def _pct(values, q: float) -> float:
+    return float(np.percentile(values, q)) if len(values) else 0.0
+
+
+@dataclass
+class TickStats:
+    dt: float
+    starts: array = field(default_factory=lambda: array("d"))
+    errors: array = field(default_factory=lambda: array("d"))  # max |commanded − present| per read, rad
+    missed: int = 0  # deadlines skipped or overrun
+    reads_failed: int = 0
+    read_retries: int = 0
+
+    def window(self, first: int = 0) -> dict:
+        """Figures over ticks `first`.. (0 = the whole run)."""
+        starts = np.frombuffer(self.starts, dtype=np.float64)[first:] if len(self.starts) else np.zeros(0)
+        periods = np.diff(starts)
+        jitter = np.abs(periods - self.dt) * 1e3
+        span = starts[-1] - starts[0] if len(starts) > 1 else 0.0
+        errors = np.frombuffer(self.errors, dtype=np.float64) if len(self.errors) else np.zeros(0)
+        return {
+            "ticks": int(len(starts)),
+            "rate_hz": round((len(starts) - 1) / span, 3) if span > 0 else 0.0,
+            "target_hz": round(1.0 / self.dt, 3),
+            "jitter_p50_ms": round(_pct(jitter, 50), 4),
+            "jitter_p99_ms": round(_pct(jitter, 99), 4),
+            "jitter_max_ms": round(float(jitter.max()) if len(jitter) else 0.0, 4),
+            "missed_deadlines": self.missed,
+            "reads_failed": self.reads_failed,
+            "read_retries": self.read_retries,
+            "error_p50_rad": round(_pct(errors, 50), 5),
+            "error_max_rad": round(float(errors.max()) if len(errors) else 0.0, 5),
+        }
+
+
+def status_line(parts: dict[str, dict], elapsed: float, total: float) -> str:
+    """A one-line live status, e.g. `3.2/10.0 s | desk-dxl 100.0 Hz p99 0.4 ms miss 0 retry 2`."""
+    items = [f"{elapsed:5.1f}/{total:.1f} s"]
+    for name, w in parts.items():
+        items.append(f"{name} {w['rate_hz']:6.1f} Hz p99 {w['jitter_p99_ms']:.2f} ms miss {w['missed_deadlines']}"
+                     f" retry {w['read_retries']} err {w['error_max_rad']:.3f}")
+    return " | ".join(items)
+
+
+class TelemetryWriter:
+    """JSON lines, one object per line; opened only once streaming starts."""
+
+    def __init__(self, path):
+        self.file = open(path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
+
+    def write(self, record: dict) -> None:
+        self.file.write(json.dumps(record) + "\n")
+        self.file.flush()
+
+    def close(self) -> None:
+        self.file.close()
