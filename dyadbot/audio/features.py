@@ -109,8 +109,8 @@ class AudioFeatures:
 
     def stack(self, names: Sequence[str] = FEATURE_NAMES) -> np.ndarray:
         """(T, D) float32 matrix of the named features side by side (mask as 0/1)."""
-        cols = [getattr(self, n).reshape(self.n_frames, -1).astype(np.float32)
-                for n in _check_names(names)]
+        cols = [(self.text_mask[:, None] if n == "text_mask" else getattr(self, n))
+                .astype(np.float32) for n in _check_names(names)]
         return np.concatenate(cols, axis=1) if cols else np.zeros((self.n_frames, 0), np.float32)
 
 

@@ -19,13 +19,17 @@ def onset_features(y: np.ndarray, sr: int, n_frames: int, fps: float, n_fft: int
     """
     import librosa
 
-    power = np.abs(librosa.stft(np.asarray(y, dtype=np.float32), n_fft=n_fft,
-                                hop_length=hop, center=True)) ** 2
+    y = np.asarray(y, dtype=np.float32)
+    n_samples = y.size
+    if y.size < n_fft:  # librosa wants at least one full window
+        y = np.pad(y, (0, n_fft - y.size))
+    power = np.abs(librosa.stft(y, n_fft=n_fft, hop_length=hop, center=True)) ** 2
     mel = mel_filterbank(sr, n_fft, n_mels, 0.0, sr / 2.0) @ power
     db = librosa.power_to_db(mel, ref=1.0, amin=1e-10, top_db=None)
     env = librosa.onset.onset_strength(S=db, sr=sr, hop_length=hop, n_fft=n_fft, center=True)
     out = np.zeros(n_frames, dtype=np.float32)
-    if n_frames:
-        idx = np.clip(frame_index(np.arange(env.size) * (hop / sr), fps), 0, n_frames - 1)
-        np.maximum.at(out, idx, env.astype(np.float32))
+    keep = np.arange(env.size) * hop <= n_samples  # none from the padding
+    if n_frames and keep.any():
+        idx = np.clip(frame_index(np.flatnonzero(keep) * (hop / sr), fps), 0, n_frames - 1)
+        np.maximum.at(out, idx, env[keep].astype(np.float32))
     return out[:, None]
