@@ -55,6 +55,12 @@ def test_frame_count_is_round_duration_times_30(sr, seconds):
     assert np.all(np.isfinite(feats.stack()))
 
 
+def test_clips_shorter_than_half_a_frame_have_no_frames():
+    for n, frames in [(1, 0), (266, 0), (267, 1), (1200, 2)]:
+        feats = extract_features(np.full(n, 0.1, np.float32), SR)
+        assert feats.n_frames == frames and feats.stack().shape == (frames, 354)
+
+
 def test_frame_count_from_files_at_other_rates(tmp_path):
     for sr, seconds in [(44100, 1.51), (22050, 2.0), (8000, 0.99)]:
         n = int(round(seconds * sr))
