@@ -16,6 +16,7 @@ from dyadbot.motion import DyadMotion
 
 # Median axis-angles of BEAT2 2_scott_0_1_1 (measured with numpy.median over all frames).
 REST_ROTVECS = {
+    "pelvis": (-0.301, 0.0, 0.0),
     "spine1": (0.255, 0.047, 0.002), "spine2": (0.108, -0.053, -0.005),
     "spine3": (0.098, -0.017, 0.054), "neck": (0.158, -0.068, 0.013),
     "head": (-0.044, -0.078, 0.074), "left_collar": (0.051, -0.177, -0.253),
@@ -83,7 +84,7 @@ def scripted_exchange(duration: float = 8.0, fps: float = 30.0) -> DyadMotion:
             _apply(poses[q], "neck", _about("x", 0.3 * bump(t, n, 0.6)))
         smile = bump(t, start + 0.55 * half, 0.6 * half)
         for k, w in L.EXPRESSION_CUES["smile"].items():
-            expr[q, :, k] += 1.5 * w * smile
+            expr[q, :, k] += 1.0 * w * smile
         _apply(poses[q], "head", _about("z", -0.15 * bump(t, start + 0.6 * half, 1.2)))
         _apply(poses[q], "head", _about("y", 0.15 * bump(t, start + 0.3 * half, 1.0)))
 

@@ -3,6 +3,7 @@
      Frame: x forward, y to the robot's left, z up; the origin is the centre of the base's
      underside, which stands on the table. Masses include one servo (~57 g) per joint. -->
 <mujoco model="desk-dxl">
+  <compiler angle="radian"/>
   <default>
     <geom rgba="0.85 0.85 0.88 1" friction="0.8 0.02 0.001"/>
     <default class="visual">

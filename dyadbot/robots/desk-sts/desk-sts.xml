@@ -5,6 +5,7 @@
      The flippers swing forward and up about a lateral axis; the ears flap about the head's
      forward axis (positive = perked up). -->
 <mujoco model="desk-sts">
+  <compiler angle="radian"/>
   <default>
     <geom rgba="0.55 0.78 0.62 1" friction="0.8 0.02 0.001"/>
     <default class="visual">
@@ -18,12 +19,12 @@
         <joint name="body_yaw" type="hinge" axis="0 0 1"/>
         <geom name="belly" type="sphere" size="0.066" pos="0 0 0.072" mass="0.35"/>
         <geom class="visual" type="sphere" size="0.045" pos="0.03 0 0.06" rgba="0.92 0.92 0.82 1"/>
-        <body name="left_flipper" pos="0.0 0.07 0.085" euler="-0.35 0 0">
+        <body name="left_flipper" pos="0.0 0.07 0.085">
           <joint name="left_flipper" type="hinge" axis="0 -1 0"/>
           <geom name="left_flipper" type="box" size="0.018 0.006 0.035" pos="0 0.004 -0.04" mass="0.03" rgba="0.40 0.65 0.50 1"/>
           <inertial pos="0 0 -0.02" mass="0.07" diaginertia="3e-5 3e-5 1e-5"/>
         </body>
-        <body name="right_flipper" pos="0.0 -0.07 0.085" euler="0.35 0 0">
+        <body name="right_flipper" pos="0.0 -0.07 0.085">
           <joint name="right_flipper" type="hinge" axis="0 -1 0"/>
           <geom name="right_flipper" type="box" size="0.018 0.006 0.035" pos="0 -0.004 -0.04" mass="0.03" rgba="0.40 0.65 0.50 1"/>
           <inertial pos="0 0 -0.02" mass="0.07" diaginertia="3e-5 3e-5 1e-5"/>
@@ -43,11 +44,11 @@
               <geom name="beak" class="visual" type="box" size="0.012 0.018 0.006" pos="0.065 0 0.045" rgba="0.95 0.65 0.25 1"/>
               <body name="left_ear" pos="0 0.035 0.105">
                 <joint name="left_ear" type="hinge" axis="1 0 0"/>
-                <geom name="left_ear" type="box" size="0.014 0.005 0.026" pos="0 0.018 0.018" euler="-0.8 0 0" mass="0.06" rgba="0.40 0.65 0.50 1"/>
+                <geom name="left_ear" type="box" size="0.014 0.005 0.026" pos="0 0.018 0.018" euler="-0.4 0 0" mass="0.06" rgba="0.40 0.65 0.50 1"/>
               </body>
               <body name="right_ear" pos="0 -0.035 0.105">
                 <joint name="right_ear" type="hinge" axis="-1 0 0"/>
-                <geom name="right_ear" type="box" size="0.014 0.005 0.026" pos="0 -0.018 0.018" euler="0.8 0 0" mass="0.06" rgba="0.40 0.65 0.50 1"/>
+                <geom name="right_ear" type="box" size="0.014 0.005 0.026" pos="0 -0.018 0.018" euler="0.4 0 0" mass="0.06" rgba="0.40 0.65 0.50 1"/>
               </body>
             </body>
           </body>
