@@ -99,6 +99,11 @@ def _retarget(args):
         print(f"{args.motion}: one person; driving {robots[0].name} only (use --mirror to drive both)",
               file=sys.stderr)
     traj, summaries = retarget_motion(motion, robots, rate=_rate(args.rate), mirror=args.mirror)
+    if args.mirror:  # what the robots perform: the person and their mirror image
+        from dyadbot.mirror import mirror_motion
+        from dyadbot.motion import DyadMotion
+
+        motion = DyadMotion.stack([motion, mirror_motion(motion)], source=motion.source)
     return motion, traj, summaries
 
 
