@@ -1,0 +1,147 @@
+"""ONNX export of the chain generator: style encoder, audio encoder, transformer step(s).
+
+Graphs (opset 17, float32, all batch and length axes dynamic; docs/chain-transformer.md):
+    style_encoder.onnx   mel (B,T,n_mels) → style (B,T/4,style_dim)
+    audio_encoder.onnx   features (B,T,F), style (B,T/4 or 1,style_dim),
+                         speaker_id (B,) int64, listener_id (B,) int64 → cond (B,T/4,d)
+    transformer_step[_<stage>].onnx
+                         tokens (B,n) int64, position () int64, cond (B,n,d),
+                         past_keys, past_values (L,B,H,P,hd)
+                         → logits (B,n,V), present_keys, present_values (L,B,H,P+n,hd)
+`manifest_entry` describes them (vocabulary, slots, cache shape) for manifest.json.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from torch import nn
+
+from dyadbot.training.parts import TOKEN_ORDER
+from dyadbot.training.transformer import ChainGenerator, ChainTransformer
+
+OPSET = 17
+STYLE_FILE, AUDIO_FILE = "style_encoder.onnx", "audio_encoder.onnx"
+
+
+@dataclass(frozen=True)
+class ExportedGenerator:
+    """Paths of the written graphs (stage order for the steps)."""
+
+    style: Path
+    audio: Path
+    steps: tuple[Path, ...]
+
+
+class _Step(nn.Module):
+    def __init__(self, net: ChainTransformer):
+        super().__init__()
+        self.net = net
+
+    def forward(self, tokens, position, cond, past_keys, past_values):
+        return self.net.step(tokens, position, cond, past_keys, past_values)
+
+
+def step_file(model: ChainGenerator, stage: int) -> str:
+    """File name of a stage's step graph."""
+    if len(model.stages) == 1:
+        return "transformer_step.onnx"
+    return f"transformer_step_{model.stages[stage].layout.name}.onnx"
+
+
+def _export(module: nn.Module, args: tuple, path: Path, inputs: list[str], outputs: list[str],
+            axes: dict[str, dict[int, str]]) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # legacy-exporter deprecation and tracer notes
+        torch.onnx.export(module.eval(), args, str(tmp), dynamo=False, opset_version=OPSET,
+                          input_names=inputs, output_names=outputs, dynamic_axes=axes,
+                          do_constant_folding=True)
+    tmp.replace(path)
+    return path
+
+
+def export_style_encoder(model: ChainGenerator, path: Path) -> Path:
+    c = model.cfg.condition
+    mel = torch.randn(1, 3 * c.window, c.n_mels)
+    return _export(model.style_encoder, (mel,), path, ["mel"], ["style"],
+                   {"mel": {0: "batch", 1: "frames"}, "style": {0: "batch", 1: "steps"}})
+
+
+def export_audio_encoder(model: ChainGenerator, path: Path) -> Path:
+    c = model.cfg.condition
+    args = (torch.randn(1, 3 * c.window, c.feature_dim), torch.randn(1, 3, c.style_dim),
+            torch.ones(1, dtype=torch.long), torch.ones(1, dtype=torch.long))
+    return _export(model.conditioner, args, path,
+                   ["features", "style", "speaker_id", "listener_id"], ["cond"],
+                   {"features": {0: "batch", 1: "frames"}, "style": {0: "batch", 1: "style_steps"},
+                    "speaker_id": {0: "batch"}, "listener_id": {0: "batch"},
+                    "cond": {0: "batch", 1: "steps"}})
+
+
+def export_step(net: ChainTransformer, path: Path) -> Path:
+    c = net.cfg
+    past = torch.randn(c.n_layers, 1, c.n_heads, 3, c.head_dim)
+    args = (torch.ones(1, 2, dtype=torch.long), torch.tensor(3), torch.randn(1, 2, c.d_model),
+            past, past.clone())
+    cache = {1: "batch", 3: "past"}
+    return _export(_Step(net), args, path,
+                   ["tokens", "position", "cond", "past_keys", "past_values"],
+                   ["logits", "present_keys", "present_values"],
+                   {"tokens": {0: "batch", 1: "n"}, "cond": {0: "batch", 1: "n"},
+                    "past_keys": cache, "past_values": cache, "logits": {0: "batch", 1: "n"},
+                    "present_keys": {1: "batch", 3: "total"},
+                    "present_values": {1: "batch", 3: "total"}})
+
+
+def quantize_int8(path: Path, out: Path | None = None) -> Path:
+    """Dynamic int8 quantisation of a graph's weights (onnxruntime.quantization)."""
+    from onnxruntime.quantization import QuantType, quantize_dynamic
+
+    out = out or path.with_name(path.stem + ".int8.onnx")
+    quantize_dynamic(str(path), str(out), weight_type=QuantType.QInt8)
+    return out
+
+
+def export_generator(model: ChainGenerator, out_dir: Path, quantize: bool = False
+                     ) -> ExportedGenerator:
+    """Write every graph of the generator into `out_dir` (int8 copies too when asked)."""
+    out_dir = Path(out_dir)
+    model = model.eval()
+    files = ExportedGenerator(
+        export_style_encoder(model, out_dir / STYLE_FILE),
+        export_audio_encoder(model, out_dir / AUDIO_FILE),
+        tuple(export_step(net, out_dir / step_file(model, i))
+              for i, net in enumerate(model.stages)))
+    if quantize:
+        for p in (files.style, files.audio, *files.steps):
+            quantize_int8(p)
+    return files
+
+
+def manifest_entry(model: ChainGenerator) -> dict:
+    """The generator's part of manifest.json: what a runtime needs to drive the graphs."""
+    cfg, cond = model.cfg, model.cfg.condition
+    return {
+        "variant": cfg.variant,
+        "config": cfg.to_dict(),
+        "token_order": list(TOKEN_ORDER),
+        "codebook_sizes": dict(zip(TOKEN_ORDER, cfg.codebook_sizes, strict=True)),
+        "offsets": dict(zip(TOKEN_ORDER, cfg.offsets, strict=True)),
+        "vocab_size": cfg.vocab_size,
+        "bos_id": cfg.bos_id,
+        "block_steps": cfg.block_steps,
+        "window_frames": cond.window,
+        "lookahead_frames": cond.lookahead_frames,
+        "audio_receptive_field_frames": cond.audio_receptive_field,
+        "style_window_steps": cond.style_window_steps,
+        "n_identities": cond.n_identities,
+        "cache": {"n_layers": cfg.n_layers, "n_heads": cfg.n_heads, "head_dim": cfg.head_dim},
+        "graphs": {"style": STYLE_FILE, "audio": AUDIO_FILE},
+        "stages": [{"graph": step_file(model, i), "layout": net.layout.to_dict()}
+                   for i, net in enumerate(model.stages)],
+    }

@@ -1,0 +1,76 @@
+"""Reference sampler in torch: the chain schedule stepped through the KV cache.
+
+This is the schedule the onnxruntime runtime follows (docs/chain-transformer.md): for each
+step t, for each stage, for each slot k, feed the slot's content token at position
+t·n_slots + k with step t's conditioning, then draw every target stream of that slot from
+its slice of the logits. Tests use it to check the cache against the full forward pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from dyadbot.training.transformer import N_STREAMS, ChainGenerator, ChainTransformer
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    """temperature 0 means greedy; top_k 0 means the whole codebook."""
+
+    temperature: float = 1.0
+    top_k: int = 0
+    seed: int = 0
+
+
+def draw(logits: torch.Tensor, cfg: SamplingConfig, gen: torch.Generator) -> torch.Tensor:
+    """(B, K) logits → (B,) codes by temperature / top-k sampling."""
+    if cfg.temperature <= 0:
+        return logits.argmax(dim=-1)
+    z = logits / cfg.temperature
+    if 0 < cfg.top_k < z.shape[-1]:
+        kth = z.topk(cfg.top_k, dim=-1).values[:, -1:]
+        z = z.masked_fill(z < kth, float("-inf"))
+    return torch.multinomial(z.softmax(dim=-1), 1, generator=gen)[:, 0]
+
+
+def _content(net: ChainTransformer, codes: torch.Tensor, t: int, k: int) -> torch.Tensor:
+    slot = net.layout.slots[k]
+    if t - slot.lag < 0:
+        return torch.full((codes.shape[0], 1), net.cfg.bos_id, dtype=torch.long)
+    return codes[:, t - slot.lag, slot.content:slot.content + 1] + net.cfg.offsets[slot.content]
+
+
+@torch.no_grad()
+def run_schedule(model: ChainGenerator, cond: torch.Tensor, codes: torch.Tensor | None = None,
+                 given: tuple[int, ...] = (), cfg: SamplingConfig | None = None):
+    """Step the cache over cond's T steps; returns (codes (B,T,5), {stream: (B,T,K) logits}).
+
+    Streams in `given` (or all, when `codes` is given and `given` is empty) are teacher-forced
+    from `codes`; the others are sampled. With `codes` and no `given`, every stream is forced
+    and the logits are the cache's version of the full forward pass.
+    """
+    cfg = cfg or SamplingConfig()
+    b, t_steps, _ = cond.shape
+    forced = set(given) if given or codes is None else set(range(N_STREAMS))
+    out = torch.zeros(b, t_steps, N_STREAMS, dtype=torch.long)
+    if codes is not None:
+        out[:, :, sorted(forced)] = codes[:, :t_steps, sorted(forced)]
+    gen = torch.Generator().manual_seed(cfg.seed)
+    caches = [net.empty_cache(b) for net in model.stages]
+    logits: dict[int, list[torch.Tensor]] = {}
+    for t in range(t_steps):
+        for i, net in enumerate(model.stages):
+            pk, pv = caches[i]
+            for k, slot in enumerate(net.layout.slots):
+                pos = torch.tensor(t * net.layout.n_slots + k)
+                lg, pk, pv = net.step(_content(net, out, t, k), pos, cond[:, t:t + 1], pk, pv)
+                for s in slot.targets:
+                    off, size = net.cfg.offsets[s], net.cfg.codebook_sizes[s]
+                    row = lg[:, 0, off:off + size]
+                    logits.setdefault(s, []).append(row)
+                    if s not in forced:
+                        out[:, t, s] = draw(row, cfg, gen)
+            caches[i] = (pk, pv)
+    return out, {s: torch.stack(v, dim=1) for s, v in logits.items()}

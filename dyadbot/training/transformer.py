@@ -1,0 +1,365 @@
+"""The chain transformer of *Beyond Talking*: token layouts, their attention masks, the network.
+
+Per window step t (4 motion frames) every stage of a model reads one *slot* per position. A
+slot carries one content token (a stream's code at step t, or at step t-1 — `lag` 1, the BOS
+token at step 0) and predicts zero or more target streams' codes at step t. Which earlier
+positions a position may attend to is given by two slot×slot tables, one for positions of
+the same step and one for earlier steps, always intersected with causality. The chain model
+(`chain`) is the GPT shift over the order of `parts.TOKEN_ORDER`; the paper's ablations are
+other tables (see `layouts_for` and docs/chain-transformer.md).
+
+All streams share one vocabulary: stream s's code c is token `offsets[s] + c`; the extra id
+`bos_id` is the begin token. The head is one linear layer over the whole vocabulary; the
+logits for stream s are its columns `offsets[s] : offsets[s] + codebook_sizes[s]`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from dyadbot.errors import InputError
+from dyadbot.training.encoders import ConditionConfig, Conditioner, StyleEncoder
+from dyadbot.training.parts import TOKEN_ORDER
+
+N_STREAMS = len(TOKEN_ORDER)
+SB, SH, LB, LH, LF = range(N_STREAMS)  # indices into TOKEN_ORDER
+SPEAKER_STREAMS = (SB, SH)
+LISTENER_STREAMS = (LB, LH, LF)
+VARIANTS = ("chain", "no-chain", "no-speaker-listener-chain", "split")
+_NEG = -1e9  # additive mask; every row keeps its own position, so none is all-masked
+
+
+# --- layouts ------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Slot:
+    """One position of a step: the token it carries and the streams predicted from it."""
+
+    content: int  # stream index (TOKEN_ORDER) of the carried token
+    lag: int  # 0: this step's code; 1: the previous step's code (BOS at step 0)
+    targets: tuple[int, ...] = ()  # streams whose step-t code is sampled from this output
+
+
+@dataclass(frozen=True)
+class StreamLayout:
+    """The slots of one stage and its attention tables ([query slot][key slot])."""
+
+    name: str
+    slots: tuple[Slot, ...]
+    same_step: tuple[tuple[bool, ...], ...]
+    past_step: tuple[tuple[bool, ...], ...]
+    given: tuple[int, ...] = ()  # lag-0 contents produced by an earlier stage
+
+    def __post_init__(self) -> None:
+        n = len(self.slots)
+        for tab in (self.same_step, self.past_step):
+            if len(tab) != n or any(len(r) != n for r in tab):
+                raise ValueError(f"layout {self.name}: attention tables must be {n}×{n}")
+        if any(not self.same_step[k][k] for k in range(n)):
+            raise ValueError(f"layout {self.name}: a position must see itself")
+        if any(self.same_step[q][k] for q in range(n) for k in range(q + 1, n)):
+            raise ValueError(f"layout {self.name}: same-step table must be causal")
+        contents = [s.content for s in self.slots]
+        if len(set(contents)) != n:
+            raise ValueError(f"layout {self.name}: each stream is carried at most once")
+        for k, s in enumerate(self.slots):
+            earlier = {t for j in range(k) for t in self.slots[j].targets}
+            if s.lag == 0 and s.content not in earlier | set(self.given):
+                raise ValueError(f"layout {self.name}: slot {k} carries stream {s.content} "
+                                 "of this step before it is predicted")
+
+    @property
+    def n_slots(self) -> int:
+        return len(self.slots)
+
+    @property
+    def targets(self) -> dict[int, int]:
+        """Target stream → slot it is predicted from."""
+        return {t: k for k, s in enumerate(self.slots) for t in s.targets}
+
+    def to_dict(self) -> dict:
+        """JSON-ready description for the model manifest (the runtime's sampling schedule)."""
+        return {"name": self.name,
+                "slots": [{"content": TOKEN_ORDER[s.content], "lag": s.lag,
+                           "targets": [TOKEN_ORDER[t] for t in s.targets]} for s in self.slots],
+                "same_step": [list(r) for r in self.same_step],
+                "past_step": [list(r) for r in self.past_step],
+                "given": [TOKEN_ORDER[t] for t in self.given]}
+
+
+def _table(n: int, rule) -> tuple[tuple[bool, ...], ...]:
+    return tuple(tuple(bool(rule(q, k)) for k in range(n)) for q in range(n))
+
+
+def _chain_slots(targets: bool = True) -> tuple[Slot, ...]:
+    """The GPT shift over TOKEN_ORDER: slot k carries the previous token, predicts token k."""
+    prev = [(LF, 1), (SB, 0), (SH, 0), (LB, 0), (LH, 0)]
+    return tuple(Slot(c, lag, (k,) if targets else ()) for k, (c, lag) in enumerate(prev))
+
+
+def layouts_for(variant: str) -> tuple[StreamLayout, ...]:
+    """The stages (one network each, run in order per step) that realise a variant."""
+    causal = _table(N_STREAMS, lambda q, k: k <= q)
+    everything = _table(N_STREAMS, lambda q, k: True)
+    if variant == "chain":
+        return (StreamLayout("chain", _chain_slots(), causal, everything),)
+    if variant == "no-chain":
+        slots = tuple(Slot(s, 1, (s,)) for s in range(N_STREAMS))
+        own = _table(N_STREAMS, lambda q, k: q == k)
+        return (StreamLayout("no-chain", slots, own, own),)
+    if variant == "no-speaker-listener-chain":
+        # A: sh(t-1) → –   B: lf(t-1) → sb, lb   C: sb(t) → sh   D: lb(t) → lh   E: lh(t) → lf
+        slots = (Slot(SH, 1), Slot(LF, 1, (SB, LB)), Slot(SB, 0, (SH,)), Slot(LB, 0, (LH,)),
+                 Slot(LH, 0, (LF,)))
+        same = _table(5, lambda q, k: k <= q and not (q >= 3 and k == 2))
+        return (StreamLayout("no-speaker-listener-chain", slots, same, everything),)
+    if variant == "split":
+        speaker = StreamLayout("split-speaker", (Slot(SH, 1, (SB,)), Slot(SB, 0, (SH,))),
+                               _table(2, lambda q, k: k <= q), _table(2, lambda q, k: True))
+        chain = _chain_slots(targets=False)
+        slots = chain[:2] + tuple(Slot(s.content, s.lag, (k,)) for k, s in
+                                  enumerate(chain) if k >= 2)
+        listener = StreamLayout("split-listener", slots, causal, everything,
+                                given=SPEAKER_STREAMS)
+        return speaker, listener
+    raise InputError(f"unknown transformer variant {variant!r}; choose one of "
+                     f"{', '.join(VARIANTS)}")
+
+
+# --- configuration ------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TransformerConfig:
+    """Size of the chain transformer, its vocabulary, variant and conditioning."""
+
+    n_layers: int = 4
+    n_heads: int = 4
+    d_model: int = 256
+    block_steps: int = 22  # steps per window (5 tokens each → 110 tokens)
+    codebook_sizes: tuple[int, ...] = (512,) * N_STREAMS  # in TOKEN_ORDER
+    mlp_ratio: int = 4
+    dropout: float = 0.1
+    variant: str = "chain"
+    condition: ConditionConfig = field(default_factory=ConditionConfig)
+
+    def __post_init__(self) -> None:
+        if self.d_model % self.n_heads:
+            raise InputError(f"transformer d_model={self.d_model} is not divisible by "
+                             f"n_heads={self.n_heads}")
+        if min(self.n_layers, self.n_heads, self.block_steps) < 1:
+            raise InputError("transformer n_layers, n_heads and block_steps must be ≥ 1")
+        if len(self.codebook_sizes) != N_STREAMS or min(self.codebook_sizes) < 2:
+            raise InputError(f"transformer codebook_sizes needs {N_STREAMS} sizes ≥ 2 "
+                             f"(order {', '.join(TOKEN_ORDER)})")
+        layouts_for(self.variant)  # validates the name
+
+    @property
+    def head_dim(self) -> int:
+        return self.d_model // self.n_heads
+
+    @property
+    def offsets(self) -> tuple[int, ...]:
+        out, acc = [], 0
+        for k in self.codebook_sizes:
+            out.append(acc)
+            acc += k
+        return tuple(out)
+
+    @property
+    def vocab_size(self) -> int:
+        """Output width (all streams' codes); the BOS id is this number."""
+        return sum(self.codebook_sizes)
+
+    @property
+    def bos_id(self) -> int:
+        return self.vocab_size
+
+    def to_dict(self) -> dict:
+        from dataclasses import asdict
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> TransformerConfig:
+        data = dict(data)
+        cond = data.pop("condition", {})
+        if "codebook_sizes" in data:
+            data["codebook_sizes"] = tuple(data["codebook_sizes"])
+        if "audio_dilations" in cond:
+            cond = {**cond, "audio_dilations": tuple(cond["audio_dilations"])}
+        return cls(condition=ConditionConfig(**cond), **data)
+
+
+# --- network ------------------------------------------------------------------------------
+
+class _Attention(nn.Module):
+    def __init__(self, cfg: TransformerConfig):
+        super().__init__()
+        self.n_heads, self.head_dim = cfg.n_heads, cfg.head_dim
+        self.qkv = nn.Linear(cfg.d_model, 3 * cfg.d_model)
+        self.out = nn.Linear(cfg.d_model, cfg.d_model)
+        self.drop = nn.Dropout(cfg.dropout)
+
+    def forward(self, x, bias, past_k, past_v):
+        b, n, d = x.shape
+        q, k, v = self.qkv(x).view(b, n, 3, self.n_heads, self.head_dim).permute(2, 0, 3, 1, 4)
+        k = torch.cat([past_k, k], dim=2)
+        v = torch.cat([past_v, v], dim=2)
+        att = (q @ k.transpose(-1, -2)) * (1.0 / math.sqrt(self.head_dim)) + bias
+        y = self.drop(att.softmax(dim=-1)) @ v
+        return self.out(y.transpose(1, 2).reshape(b, n, d)), k, v
+
+
+class _Block(nn.Module):
+    def __init__(self, cfg: TransformerConfig):
+        super().__init__()
+        self.ln1, self.ln2 = nn.LayerNorm(cfg.d_model), nn.LayerNorm(cfg.d_model)
+        self.attn = _Attention(cfg)
+        self.mlp = nn.Sequential(nn.Linear(cfg.d_model, cfg.mlp_ratio * cfg.d_model), nn.GELU(),
+                                 nn.Linear(cfg.mlp_ratio * cfg.d_model, cfg.d_model))
+        self.drop = nn.Dropout(cfg.dropout)
+
+    def forward(self, x, bias, past_k, past_v):
+        a, k, v = self.attn(self.ln1(x), bias, past_k, past_v)
+        x = x + self.drop(a)
+        return x + self.drop(self.mlp(self.ln2(x))), k, v
+
+
+class ChainTransformer(nn.Module):
+    """One stage: a causal transformer over a layout's slots, with a KV-cache step.
+
+    Sequence position p is slot `p % n_slots` of step `p // n_slots` of the window.
+    """
+
+    def __init__(self, cfg: TransformerConfig, layout: StreamLayout):
+        super().__init__()
+        self.cfg, self.layout = cfg, layout
+        self.tok = nn.Embedding(cfg.vocab_size + 1, cfg.d_model)  # + BOS
+        self.slot = nn.Embedding(layout.n_slots, cfg.d_model)
+        self.step_pos = nn.Embedding(cfg.block_steps, cfg.d_model)
+        self.blocks = nn.ModuleList(_Block(cfg) for _ in range(cfg.n_layers))
+        self.ln_f = nn.LayerNorm(cfg.d_model)
+        self.head = nn.Linear(cfg.d_model, cfg.vocab_size)
+        self.drop = nn.Dropout(cfg.dropout)
+        self.register_buffer("same_tab", torch.tensor(layout.same_step).flatten(), False)
+        self.register_buffer("past_tab", torch.tensor(layout.past_step).flatten(), False)
+        self.apply(_init)
+
+    @property
+    def block_tokens(self) -> int:
+        return self.cfg.block_steps * self.layout.n_slots
+
+    def empty_cache(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Past keys/values of length 0: (n_layers, B, n_heads, 0, head_dim) each."""
+        c = self.cfg
+        z = self.tok.weight.new_zeros(c.n_layers, batch, c.n_heads, 0, c.head_dim)
+        return z, z.clone()
+
+    def attention_bias(self, position: torch.Tensor, n: int, past: int) -> torch.Tensor:
+        """(n, past+n) additive mask for queries at position+0..n-1 over all keys so far."""
+        s = self.layout.n_slots
+        qpos = position + torch.arange(n, device=position.device)
+        kpos = position - past + torch.arange(past + n, device=position.device)
+        qs, ks = qpos % s, kpos % s
+        idx = qs[:, None] * s + ks[None, :]
+        same = (qpos // s)[:, None] == (kpos // s)[None, :]
+        allowed = (same & self.same_tab[idx]) | (~same & self.past_tab[idx])
+        allowed = allowed & (kpos[None, :] <= qpos[:, None])
+        return torch.where(allowed, 0.0, _NEG).to(self.head.weight.dtype)
+
+    def step(self, tokens: torch.Tensor, position: torch.Tensor, cond: torch.Tensor,
+             past_keys: torch.Tensor, past_values: torch.Tensor):
+        """(B,n) token ids at positions position.., (B,n,d) conditioning, cache → logits, cache.
+
+        Returns logits (B, n, vocab_size) and the present keys/values
+        (n_layers, B, n_heads, P+n, head_dim). `position` is a 0-d int64 tensor equal to P.
+        """
+        n, past = tokens.shape[1], past_keys.shape[3]
+        pos = position + torch.arange(n, device=tokens.device)
+        s = self.layout.n_slots
+        x = self.tok(tokens) + self.slot(pos % s) + self.step_pos(pos // s) + cond
+        x = self.drop(x)
+        bias = self.attention_bias(position, n, past)
+        keys, values = [], []
+        for i, blk in enumerate(self.blocks):
+            x, k, v = blk(x, bias, past_keys[i], past_values[i])
+            keys.append(k)
+            values.append(v)
+        logits = self.head(self.ln_f(x))
+        return logits, torch.stack(keys), torch.stack(values)
+
+    def forward(self, tokens: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        """Full pass over positions 0..L-1: (B,L) ids, (B,L,d) conditioning → (B,L,vocab)."""
+        if tokens.shape[1] > self.block_tokens:
+            raise InputError(f"{tokens.shape[1]} tokens exceed the block of "
+                             f"{self.block_tokens} ({self.cfg.block_steps} steps)")
+        pk, pv = self.empty_cache(tokens.shape[0])
+        zero = torch.zeros((), dtype=torch.long, device=tokens.device)
+        return self.step(tokens, zero, cond, pk, pv)[0]
+
+    # --- stream tokens ↔ sequence ---------------------------------------------------------
+
+    def content_ids(self, codes: torch.Tensor) -> torch.Tensor:
+        """(B,T,5) codes in TOKEN_ORDER → (B, T*n_slots) content token ids."""
+        b, t, _ = codes.shape
+        off = torch.tensor(self.cfg.offsets, device=codes.device)
+        ids = codes + off
+        bos = torch.full((b, 1, N_STREAMS), self.cfg.bos_id, device=codes.device,
+                         dtype=codes.dtype)
+        prev = torch.cat([bos, ids[:, :-1]], dim=1)
+        cols = [(prev if s.lag else ids)[:, :, s.content] for s in self.layout.slots]
+        return torch.stack(cols, dim=2).reshape(b, t * self.layout.n_slots)
+
+    def stream_logits(self, logits: torch.Tensor) -> dict[int, torch.Tensor]:
+        """(B, T*n_slots, vocab) → {target stream: (B, T, codebook size)}."""
+        b, length, v = logits.shape
+        per = logits.view(b, length // self.layout.n_slots, self.layout.n_slots, v)
+        off, size = self.cfg.offsets, self.cfg.codebook_sizes
+        return {s: per[:, :, k, off[s]:off[s] + size[s]] for s, k in self.layout.targets.items()}
+
+
+class ChainGenerator(nn.Module):
+    """Style encoder + conditioner (audio, style, identities) + one ChainTransformer per stage."""
+
+    def __init__(self, cfg: TransformerConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.style_encoder = StyleEncoder(cfg.condition)
+        self.conditioner = Conditioner(cfg.condition, cfg.d_model, cfg.dropout)
+        self.stages = nn.ModuleList(ChainTransformer(cfg, lay) for lay in layouts_for(cfg.variant))
+
+    def condition(self, features: torch.Tensor, speaker_id: torch.Tensor,
+                  listener_id: torch.Tensor, style_mel: torch.Tensor | None = None):
+        """(B, 4T, F) features (+ mel for style; default: the features' mel) → (B, T, d)."""
+        mel = features[..., : self.cfg.condition.n_mels] if style_mel is None else style_mel
+        return self.conditioner(features, self.style_encoder(mel), speaker_id, listener_id)
+
+    def forward(self, codes: torch.Tensor, cond: torch.Tensor) -> dict[int, torch.Tensor]:
+        """Teacher-forced logits: (B,T,5) codes, (B,T,d) step conditioning → {stream: logits}."""
+        out: dict[int, torch.Tensor] = {}
+        for net in self.stages:
+            c = cond.repeat_interleave(net.layout.n_slots, dim=1)
+            out.update(net.stream_logits(net(net.content_ids(codes), c)))
+        return out
+
+    def loss(self, codes: torch.Tensor, cond: torch.Tensor) -> tuple[torch.Tensor, dict]:
+        """Mean over streams of the cross-entropy of each stream's codes; per-stream values."""
+        logits = self(codes, cond)
+        per = {TOKEN_ORDER[s]: F.cross_entropy(lg.reshape(-1, lg.shape[-1]),
+                                               codes[:, :, s].reshape(-1))
+               for s, lg in sorted(logits.items())}
+        total = torch.stack(list(per.values())).mean()
+        return total, {k: float(v.detach()) for k, v in per.items()}
+
+
+def _init(m: nn.Module) -> None:
+    if isinstance(m, nn.Linear):
+        nn.init.normal_(m.weight, std=0.02)
+        if m.bias is not None:
+            nn.init.zeros_(m.bias)
+    elif isinstance(m, nn.Embedding):
+        nn.init.normal_(m.weight, std=0.02)
