@@ -5,7 +5,7 @@ slot carries one content token (a stream's code at step t, or at step t-1 — `l
 token at step 0) and predicts zero or more target streams' codes at step t. Which earlier
 positions a position may attend to is given by two slot×slot tables, one for positions of
 the same step and one for earlier steps, always intersected with causality. The chain model
-(`chain`) is the GPT shift over the order of `parts.TOKEN_ORDER`; the paper's ablations are
+(`full`) is the GPT shift over the order of `parts.TOKEN_ORDER`; the paper's ablations are
 other tables (see `layouts_for` and docs/chain-transformer.md).
 
 All streams share one vocabulary: stream s's code c is token `offsets[s] + c`; the extra id
@@ -30,7 +30,7 @@ N_STREAMS = len(TOKEN_ORDER)
 SB, SH, LB, LH, LF = range(N_STREAMS)  # indices into TOKEN_ORDER
 SPEAKER_STREAMS = (SB, SH)
 LISTENER_STREAMS = (LB, LH, LF)
-VARIANTS = ("chain", "no-chain", "no-speaker-listener-chain", "split")
+VARIANTS = ("full", "no-chain", "no-speaker-listener-chain", "split")
 _NEG = -1e9  # additive mask; every row keeps its own position, so none is all-masked
 
 
@@ -106,7 +106,7 @@ def layouts_for(variant: str) -> tuple[StreamLayout, ...]:
     """The stages (one network each, run in order per step) that realise a variant."""
     causal = _table(N_STREAMS, lambda q, k: k <= q)
     everything = _table(N_STREAMS, lambda q, k: True)
-    if variant == "chain":
+    if variant == "full":
         return (StreamLayout("chain", _chain_slots(), causal, everything),)
     if variant == "no-chain":
         slots = tuple(Slot(s, 1, (s,)) for s in range(N_STREAMS))
@@ -134,7 +134,7 @@ def layouts_for(variant: str) -> tuple[StreamLayout, ...]:
 # --- configuration ------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class TransformerConfig:
+class ChainConfig:
     """Size of the chain transformer, its vocabulary, variant and conditioning."""
 
     n_layers: int = 4
@@ -144,7 +144,7 @@ class TransformerConfig:
     codebook_sizes: tuple[int, ...] = (512,) * N_STREAMS  # in TOKEN_ORDER
     mlp_ratio: int = 4
     dropout: float = 0.1
-    variant: str = "chain"
+    variant: str = "full"  # or an ablation: no-chain | no-speaker-listener-chain | split
     condition: ConditionConfig = field(default_factory=ConditionConfig)
 
     def __post_init__(self) -> None:
@@ -184,7 +184,7 @@ class TransformerConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> TransformerConfig:
+    def from_dict(cls, data: dict) -> ChainConfig:
         data = dict(data)
         cond = data.pop("condition", {})
         if "codebook_sizes" in data:
@@ -197,7 +197,7 @@ class TransformerConfig:
 # --- network ------------------------------------------------------------------------------
 
 class _Attention(nn.Module):
-    def __init__(self, cfg: TransformerConfig):
+    def __init__(self, cfg: ChainConfig):
         super().__init__()
         self.n_heads, self.head_dim = cfg.n_heads, cfg.head_dim
         self.qkv = nn.Linear(cfg.d_model, 3 * cfg.d_model)
@@ -215,7 +215,7 @@ class _Attention(nn.Module):
 
 
 class _Block(nn.Module):
-    def __init__(self, cfg: TransformerConfig):
+    def __init__(self, cfg: ChainConfig):
         super().__init__()
         self.ln1, self.ln2 = nn.LayerNorm(cfg.d_model), nn.LayerNorm(cfg.d_model)
         self.attn = _Attention(cfg)
@@ -235,7 +235,7 @@ class ChainTransformer(nn.Module):
     Sequence position p is slot `p % n_slots` of step `p // n_slots` of the window.
     """
 
-    def __init__(self, cfg: TransformerConfig, layout: StreamLayout):
+    def __init__(self, cfg: ChainConfig, layout: StreamLayout):
         super().__init__()
         self.cfg, self.layout = cfg, layout
         self.tok = nn.Embedding(cfg.vocab_size + 1, cfg.d_model)  # + BOS
@@ -325,7 +325,7 @@ class ChainTransformer(nn.Module):
 class ChainGenerator(nn.Module):
     """Style encoder + conditioner (audio, style, identities) + one ChainTransformer per stage."""
 
-    def __init__(self, cfg: TransformerConfig):
+    def __init__(self, cfg: ChainConfig):
         super().__init__()
         self.cfg = cfg
         self.style_encoder = StyleEncoder(cfg.condition)
@@ -333,12 +333,13 @@ class ChainGenerator(nn.Module):
         self.stages = nn.ModuleList(ChainTransformer(cfg, lay) for lay in layouts_for(cfg.variant))
 
     def condition(self, features: torch.Tensor, speaker_id: torch.Tensor,
-                  listener_id: torch.Tensor, style_mel: torch.Tensor | None = None):
-        """(B, 4T, F) features (+ mel for style; default: the features' mel) → (B, T, d)."""
-        mel = features[..., : self.cfg.condition.n_mels] if style_mel is None else style_mel
+                  listener_id: torch.Tensor, mel: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, 4T, F) features (+ (B, 4T, n_mels) mel for style; default: the first n_mels
+        feature columns) → (B, T, d_model) step conditioning."""
+        mel = features[..., : self.cfg.condition.n_mels] if mel is None else mel
         return self.conditioner(features, self.style_encoder(mel), speaker_id, listener_id)
 
-    def forward(self, codes: torch.Tensor, cond: torch.Tensor) -> dict[int, torch.Tensor]:
+    def logits(self, codes: torch.Tensor, cond: torch.Tensor) -> dict[int, torch.Tensor]:
         """Teacher-forced logits: (B,T,5) codes, (B,T,d) step conditioning → {stream: logits}."""
         out: dict[int, torch.Tensor] = {}
         for net in self.stages:
@@ -346,14 +347,21 @@ class ChainGenerator(nn.Module):
             out.update(net.stream_logits(net(net.content_ids(codes), c)))
         return out
 
-    def loss(self, codes: torch.Tensor, cond: torch.Tensor) -> tuple[torch.Tensor, dict]:
-        """Mean over streams of the cross-entropy of each stream's codes; per-stream values."""
-        logits = self(codes, cond)
-        per = {TOKEN_ORDER[s]: F.cross_entropy(lg.reshape(-1, lg.shape[-1]),
-                                               codes[:, :, s].reshape(-1))
-               for s, lg in sorted(logits.items())}
-        total = torch.stack(list(per.values())).mean()
-        return total, {k: float(v.detach()) for k, v in per.items()}
+    def forward(self, codes: torch.Tensor, features: torch.Tensor, speaker_id: torch.Tensor,
+                listener_id: torch.Tensor, mel: torch.Tensor | None = None
+                ) -> dict[int, torch.Tensor]:
+        """End to end (what DDP wraps): codes (B,T,5) and features (B,4T,F) → {stream: logits}."""
+        return self.logits(codes, self.condition(features, speaker_id, listener_id, mel))
+
+
+def stream_loss(logits: dict[int, torch.Tensor], codes: torch.Tensor
+                ) -> tuple[torch.Tensor, dict[str, float]]:
+    """Mean over streams of each stream's code cross-entropy; per-stream values by name."""
+    per = {TOKEN_ORDER[s]: F.cross_entropy(lg.reshape(-1, lg.shape[-1]),
+                                           codes[:, :, s].reshape(-1))
+           for s, lg in sorted(logits.items())}
+    total = torch.stack(list(per.values())).mean()
+    return total, {f"ce_{k}": float(v.detach()) for k, v in per.items()}
 
 
 def _init(m: nn.Module) -> None:

@@ -1,0 +1,259 @@
+"""`dyadbot train transformer`: the chain transformer on VQ tokens of conversation clips.
+
+Every clip with two people gives, for each person p, the windows where p speaks at least
+half of the frames (`data.role_windows`): p is the speaker, the other the listener. The
+five trained VQ-VAEs turn the pair's motion into codes (speaker body and hands of p,
+listener body, hands and face of the other), and the speaker's channel gives the audio
+features (normalised with statistics fitted on the training clips; the style encoder reads
+the normalised mel columns). Windows are `block_size // 5` steps long and start every
+`HOP_STEPS` steps. Training runs on the shared loop (`loop.train`): seeded, resumable, DDP.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.data import Dataset, default_collate
+
+from dyadbot.audio import FeatureStats
+from dyadbot.errors import InputError
+from dyadbot.training import checkpoint as ck
+from dyadbot.training.config import TrainConfig
+from dyadbot.training.data import IdentityTable, Segment, role_windows, segment_part, split_clips
+from dyadbot.training.ddp import unwrap
+from dyadbot.training.encoders import ConditionConfig
+from dyadbot.training.loop import LoopSettings, StepResult, TrainResult, TrainTask, train
+from dyadbot.training.parts import TOKEN_ORDER, stream
+from dyadbot.training.sources import Clip
+from dyadbot.training.transformer import ChainConfig, ChainGenerator, stream_loss
+
+KIND = "transformer"
+HOP_STEPS = 2
+MAX_VAL_WINDOWS = 256
+
+
+def chain_config(cfg: TrainConfig, feature_dim: int, n_identities: int,
+                 codebook_size: int | None = None) -> ChainConfig:
+    """The network's settings from a TrainConfig (`transformer` section, `ablation`, VQ size)."""
+    t = cfg.transformer
+    window = cfg.vq.window
+    if t.block_size < len(TOKEN_ORDER):
+        raise InputError(f"transformer.block_size={t.block_size} holds no whole step of "
+                         f"{len(TOKEN_ORDER)} tokens")
+    cond = ConditionConfig(feature_dim=feature_dim, n_mels=_n_mels(), window=window,
+                           lookahead_frames=t.audio_lookahead, audio_width=t.audio_hidden,
+                           style_width=t.audio_hidden, style_dim=t.style_dim,
+                           style_window_steps=max(1, t.style_window // window),
+                           n_identities=n_identities, identity_dim=t.id_dim)
+    k = codebook_size or cfg.vq.codebook_size
+    return ChainConfig(n_layers=t.n_layers, n_heads=t.n_heads, d_model=t.d_model,
+                       block_steps=t.block_size // len(TOKEN_ORDER),
+                       codebook_sizes=(k,) * len(TOKEN_ORDER), dropout=t.dropout,
+                       variant=cfg.ablation, condition=cond)
+
+
+def _n_mels() -> int:
+    from dyadbot.audio import FeatureConfig
+
+    return FeatureConfig().n_mels
+
+
+# --- token data ---------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class TokenClip:
+    """One speaker/listener pairing of a stretch of a clip, as codes and speaker audio."""
+
+    codes: np.ndarray  # (T, 5) int64, TOKEN_ORDER
+    features: np.ndarray  # (window*T, F) float32, normalised
+    mel: np.ndarray  # (window*T, n_mels) float32, normalised
+    speaker_id: int
+    listener_id: int
+    starts: tuple[int, ...] = ()  # window start steps; empty: every HOP_STEPS steps
+
+
+class TokenWindows(Dataset):
+    """Fixed windows of `steps` steps: {codes, features, mel, speaker_id, listener_id}."""
+
+    def __init__(self, clips: Sequence[TokenClip], steps: int, window: int,
+                 hop: int = HOP_STEPS):
+        self.clips, self.steps, self.window = list(clips), steps, window
+        self.index = [(c, s) for c, clip in enumerate(self.clips)
+                      for s in (clip.starts or range(0, clip.codes.shape[0] - steps + 1, hop))
+                      if s + steps <= clip.codes.shape[0]]
+        if not self.index:
+            raise InputError(f"no transformer windows of {steps} steps in the token data; "
+                             "add data or lower transformer.block_size")
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        c, s = self.index[i]
+        clip, w = self.clips[c], self.window
+        frames = slice(s * w, (s + self.steps) * w)
+        return {"codes": torch.from_numpy(clip.codes[s:s + self.steps].astype(np.int64)),
+                "features": torch.from_numpy(clip.features[frames].astype(np.float32)),
+                "mel": torch.from_numpy(clip.mel[frames].astype(np.float32)),
+                "speaker_id": torch.tensor(clip.speaker_id, dtype=torch.long),
+                "listener_id": torch.tensor(clip.listener_id, dtype=torch.long)}
+
+
+def token_task(model_cfg: ChainConfig, optim, train_data: Sequence[TokenClip],
+               val_data: Sequence[TokenClip] = (), meta: Mapping | None = None) -> TrainTask:
+    """The TrainTask of the chain transformer on ready-made token clips."""
+    w = model_cfg.condition.window
+    dataset = TokenWindows(train_data, model_cfg.block_steps, w)
+    val_batch = None
+    if val_data:
+        vds = TokenWindows(val_data, model_cfg.block_steps, w, hop=model_cfg.block_steps)
+        val_batch = default_collate([vds[i] for i in range(min(len(vds), MAX_VAL_WINDOWS))])
+
+    def step(model, batch) -> StepResult:
+        logits = model(batch["codes"], batch["features"], batch["speaker_id"],
+                       batch["listener_id"], batch["mel"])  # through DDP, if any
+        loss, metrics = stream_loss(logits, batch["codes"])
+        return StepResult(loss, metrics)
+
+    def evaluate(model) -> dict[str, float]:
+        if val_batch is None:
+            return {}
+        dev = next(model.parameters()).device
+        b = {k: v.to(dev) for k, v in val_batch.items()}
+        return evaluate_tokens(model, b)
+
+    full_meta = {"chain_config": model_cfg.to_dict(), **(meta or {})}
+    return TrainTask(KIND, lambda: ChainGenerator(model_cfg), dataset, step, optim, full_meta,
+                     evaluate)
+
+
+def evaluate_tokens(model: ChainGenerator, batch: Mapping[str, torch.Tensor]) -> dict[str, float]:
+    """Validation cross-entropy and teacher-forced top-1 accuracy, overall and per stream."""
+    logits = unwrap(model)(batch["codes"], batch["features"], batch["speaker_id"],
+                           batch["listener_id"], batch["mel"])
+    loss, per = stream_loss(logits, batch["codes"])
+    out = {"val_loss": float(loss), **{f"val_{k}": v for k, v in per.items()}}
+    acc = [float((lg.argmax(-1) == batch["codes"][:, :, s]).float().mean())
+           for s, lg in logits.items()]
+    out["val_acc"] = float(np.mean(acc))
+    return out
+
+
+# --- from clips and VQ-VAEs ---------------------------------------------------------------
+
+def tokenize(clips: Sequence[Clip], segments: Sequence[Segment], vqs: Mapping[str, torch.nn.Module],
+             stats: FeatureStats, feature_names: Sequence[str], ids: IdentityTable,
+             n_expr: int, steps: int, window: int) -> list[TokenClip]:
+    """Token clips of every two-person segment pairing in which the speaker speaks."""
+    from dyadbot.training.train_face import _slice, content_columns
+
+    cols, mel_cols = content_columns(stats, feature_names), content_columns(stats, ["mel"])
+    by_clip: dict[int, dict[int, Segment]] = {}
+    for seg in segments:
+        by_clip.setdefault(seg.clip, {})[seg.person] = seg
+    out = []
+    for c, people in sorted(by_clip.items()):
+        if len(people) != 2 or clips[c].features is None:
+            continue
+        for p, q in ((0, 1), (1, 0)):
+            seg = people[p]
+            n = (seg.end - seg.start) // window * window
+            if n < steps * window:
+                continue
+            seg = Segment(seg.clip, seg.person, seg.start, seg.start + n)
+            other = Segment(seg.clip, q, seg.start, seg.end)
+            starts = tuple((s - seg.start) // window for _, s in
+                           role_windows(clips, [seg], "speaker", steps * window, HOP_STEPS * window))
+            if not starts:
+                continue
+            codes = np.stack([_encode(vqs[name], clips, seg if stream(name).role == "speaker"
+                                      else other, stream(name).part, n_expr)
+                              for name in TOKEN_ORDER], axis=1)
+            full = stats.apply(_slice(clips[c].features[p], seg.start, seg.end))
+            names = clips[c].motion.names
+            out.append(TokenClip(codes, full[:, cols], full[:, mel_cols], ids.id(names[p]),
+                                 ids.id(names[q]), starts))
+    return out
+
+
+@torch.no_grad()
+def _encode(vq, clips, seg: Segment, part: str, n_expr: int) -> np.ndarray:
+    x = torch.from_numpy(segment_part(clips, seg, part, n_expr))[None]
+    dev = next(vq.parameters()).device
+    return vq.encode(x.to(dev))[0].cpu().numpy().astype(np.int64)
+
+
+def load_vqs(paths: Mapping[str, str | Path], device: str = "cpu") -> dict[str, torch.nn.Module]:
+    """{stream: VQ-VAE} from checkpoint files or run folders, one per TOKEN_ORDER stream."""
+    from dyadbot.training.train_vqvae import load_vqvae
+
+    missing = [s for s in TOKEN_ORDER if s not in paths]
+    if missing:
+        raise InputError(f"the transformer needs a trained VQ-VAE for {', '.join(missing)} "
+                         "(train them with `dyadbot train vqvae --stream ...`)")
+    out = {}
+    for name in TOKEN_ORDER:
+        model, c = load_vqvae(paths[name], device)
+        if c.meta.get("stream") != name:
+            raise InputError(f"{c.path}: is the VQ-VAE of {c.meta.get('stream')!r}, "
+                             f"not of {name!r}")
+        out[name] = model
+    return out
+
+
+def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[str, str | Path],
+                     data_note: str = "") -> TrainTask:
+    """The TrainTask of the chain transformer on `clips`, tokenised by the given VQ-VAEs."""
+    from dyadbot.training.train_face import content_columns, fit_feature_stats
+
+    if any(c.features is None for c in clips):
+        raise InputError("the transformer needs audio: every clip needs its audio.wav")
+    vqs = load_vqs(vq_paths)
+    sizes = {int(v.cfg.codebook_size) for v in vqs.values()}
+    windows = {int(v.cfg.window) for v in vqs.values()}
+    if len(windows) != 1:
+        raise InputError(f"the VQ-VAEs use different windows {sorted(windows)}; retrain them "
+                         "with one vq.window")
+    split = split_clips(clips, cfg.val_fraction, cfg.seed)
+    stats = fit_feature_stats(clips, split.train)
+    ids = IdentityTable.of(clips)
+    feature_dim = int(content_columns(stats, cfg.transformer.features).size)
+    mcfg = chain_config(cfg, feature_dim, len(ids) - 1, max(sizes))
+    mcfg = ChainConfig.from_dict({**mcfg.to_dict(), "codebook_sizes": [
+        int(vqs[s].cfg.codebook_size) for s in TOKEN_ORDER]})
+    args = (stats, cfg.transformer.features, ids, cfg.n_expr, mcfg.block_steps, windows.pop())
+    train_data = tokenize(clips, split.train, vqs, *args)
+    if not train_data:
+        raise InputError(f"no speaker windows of {mcfg.block_steps} steps in two-person "
+                         "training clips; the transformer needs dyadic clips with audio")
+    val_data = tokenize(clips, split.val, vqs, *args)
+    meta = {"config": cfg.to_dict(), "features": list(cfg.transformer.features),
+            "feature_stats": stats.to_dict(), "identities": list(ids.names),
+            "vq": {s: str(p) for s, p in vq_paths.items()},
+            "data": {"source": data_note, "clips": len(clips), "train_pairings": len(train_data),
+                     "val_pairings": len(val_data), "val_clips": list(split.val_clips)}}
+    return token_task(mcfg, cfg.transformer.optim, train_data, val_data, meta)
+
+
+def run(cfg: TrainConfig, clips: Sequence[Clip], run_dir: Path, settings: LoopSettings,
+        resume: bool = False, data_note: str = "",
+        vq_paths: Mapping[str, str | Path] | None = None) -> TrainResult:
+    """Train the chain transformer (the `dyadbot train transformer` command's work)."""
+    if not vq_paths:
+        raise InputError("train transformer needs the five VQ-VAE runs (--vq STREAM=RUN_DIR "
+                         f"for {', '.join(TOKEN_ORDER)})")
+    return train(transformer_task(cfg, clips, vq_paths, data_note), run_dir, settings, resume)
+
+
+def load_transformer(path: str | Path, device: str = "cpu") -> tuple[ChainGenerator, ck.Checkpoint]:
+    """A trained chain generator (eval mode) and its checkpoint."""
+    c = ck.load(path, map_location=device)
+    if c.kind != KIND:
+        raise InputError(f"{c.path}: is a {c.kind!r} checkpoint, not a chain transformer")
+    model = ChainGenerator(ChainConfig.from_dict(c.meta["chain_config"]))
+    model.load_state_dict(c.model)
+    return model.eval().to(device), c
