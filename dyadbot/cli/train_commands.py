@@ -1,0 +1,208 @@
+"""Sub-commands `dyadbot train {vqvae,face,transformer}` and `dyadbot export`.
+
+torch is imported only inside the command functions, so `dyadbot --help` works without it;
+without torch (or onnx/onnxruntime for export) a command says in one line what to install.
+The same commands run under `torchrun` for multi-process / multi-node training (DDP).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+
+from dyadbot.cli.common import command
+from dyadbot.errors import InputError
+
+VQ_STREAM_CHOICES = ("speaker_body", "speaker_hands", "listener_face", "listener_body",
+                     "listener_hands", "all")
+INSTALL_HINT = "pip install 'dyadbot[train]'"
+
+
+def _need(*modules: str) -> None:
+    missing = [m for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise InputError(f"this command needs {', '.join(missing)}, which is not installed; "
+                         f"run: {INSTALL_HINT}")
+
+
+def _config(args):
+    from dyadbot.training.config import load_config, with_override
+
+    cfg = load_config(args.config, args.set or [])
+    if args.steps is not None:
+        if args.steps < 1:
+            raise InputError(f"--steps must be >= 1, got {args.steps}")
+        cfg = with_override(cfg, f"{args.model_key}.optim.steps", args.steps)
+    return cfg
+
+
+def _clips(args, audio: bool):
+    from dyadbot.training.sources import find_sources, load_clips
+
+    cache = Path(args.feature_cache) if getattr(args, "feature_cache", None) else None
+    return load_clips(find_sources(args.data), audio=audio, cache_dir=cache)
+
+
+def cmd_train_vqvae(args) -> int:
+    _need("torch")
+    from dyadbot.training import ddp, train_vqvae
+    from dyadbot.training.loop import LoopSettings
+    from dyadbot.training.parts import VQ_STREAMS
+
+    cfg = _config(args)
+    clips = _clips(args, audio=False)
+    env = ddp.setup(args.device)
+    try:
+        streams = VQ_STREAMS if args.stream == "all" else (args.stream,)
+        for name in streams:
+            run_dir = Path(args.output) / name if args.stream == "all" else Path(args.output)
+            settings = LoopSettings.of(cfg, not args.no_progress, args.device)
+            result = train(train_vqvae.vqvae_task(cfg, clips, name, str(args.data)), run_dir,
+                           settings, args.resume, env)
+            if env.is_main:
+                _report(name, result)
+    finally:
+        ddp.teardown(env)
+    return 0
+
+
+def cmd_train_face(args) -> int:
+    _need("torch")
+    from dyadbot.training import ddp, train_face
+    from dyadbot.training.loop import LoopSettings
+
+    cfg = _config(args)
+    clips = _clips(args, audio=True)
+    env = ddp.setup(args.device)
+    try:
+        settings = LoopSettings.of(cfg, not args.no_progress, args.device)
+        result = train(train_face.face_task(cfg, clips, str(args.data)), Path(args.output),
+                       settings, args.resume, env)
+        if env.is_main:
+            _report("face", result)
+    finally:
+        ddp.teardown(env)
+    return 0
+
+
+def cmd_train_transformer(args) -> int:
+    _need("torch")
+    if importlib.util.find_spec("dyadbot.training.train_transformer") is None:
+        raise InputError("`dyadbot train transformer` is not available yet in this build; "
+                         "train the VQ-VAEs and the face regressor meanwhile")
+    from dyadbot.training import ddp, train_transformer
+    from dyadbot.training.loop import LoopSettings
+
+    cfg = _config(args)
+    vq_paths = _vq_paths(args.vq)
+    clips = _clips(args, audio=True)
+    env = ddp.setup(args.device)
+    try:
+        settings = LoopSettings.of(cfg, not args.no_progress, args.device)
+        result = train_transformer.run(cfg, clips, Path(args.output), settings, args.resume,
+                                       str(args.data), vq_paths)
+        if env.is_main:
+            _report("transformer", result)
+    finally:
+        ddp.teardown(env)
+    return 0
+
+
+def _vq_paths(items: list[str]) -> dict[str, Path]:
+    """--vq values: STREAM=RUN items, run folders/checkpoints, or a folder of stream folders."""
+    from dyadbot.training import checkpoint as ck
+    from dyadbot.training.parts import VQ_STREAMS
+
+    out: dict[str, Path] = {}
+    for item in items:
+        name, sep, path = item.partition("=")
+        if sep:
+            if name not in VQ_STREAMS:
+                raise InputError(f"--vq {item}: unknown stream {name!r}; use one of {', '.join(VQ_STREAMS)}")
+            out[name] = Path(path)
+            continue
+        p = Path(item)
+        subs = [p / s for s in VQ_STREAMS if (p / s).is_dir()] if p.is_dir() else []
+        if subs and ck.latest(p) is None:
+            out.update({s.name: s for s in subs})
+        else:
+            out[str(ck.load(p).meta.get("stream"))] = p
+    return out
+
+
+def cmd_export(args) -> int:
+    _need("torch", "onnx", "onnxruntime")
+    from dyadbot.training.export import export_model_dir
+
+    manifest = export_model_dir(args.checkpoints, args.output, int8=args.int8)
+    for name, g in manifest.graphs.items():
+        extra = f", int8 error {g['int8_max_abs']:.2g}" if g.get("int8_max_abs") is not None else ""
+        print(f"{name}: {g['file']} (parity {g['parity_max_abs']:.2g}{extra})")
+    print(f"wrote {Path(args.output) / 'manifest.json'}")
+    return 0
+
+
+def train(task, run_dir, settings, resume, env):
+    from dyadbot.training.loop import train as run
+
+    return run(task, run_dir, settings, resume, env)
+
+
+def _report(name: str, result) -> None:
+    val = ", ".join(f"{k} {v:.4g}" for k, v in result.val.items())
+    loss = result.metrics.get("loss")
+    loss_text = f"loss {loss:.4g}" if loss is not None else "no new steps"
+    print(f"{name}: step {result.step}, {loss_text}{'; ' + val if val else ''}; "
+          f"checkpoint {result.checkpoint}")
+
+
+def _common(p: argparse.ArgumentParser, model_key: str) -> None:
+    p.add_argument("--config", default="default",
+                   help="preset (paper, default, tiny) or a .toml/.json file (default: default)")
+    p.add_argument("--data", required=True, help="corpus folder, folder of .npz, or one .npz")
+    p.add_argument("-o", "--output", required=True, help="run folder (checkpoints, logs, plot)")
+    p.add_argument("--steps", type=int, help="total optimiser steps (overrides the config)")
+    p.add_argument("--resume", action="store_true", help="continue the run in -o from its newest checkpoint")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a config value, e.g. --set vq.optim.lr=5e-4 (repeatable)")
+    p.add_argument("--device", default="auto", help="auto (GPU if any), cpu, cuda or cuda:N")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(model_key=model_key)
+
+
+def register(sub) -> None:
+    train_p = sub.add_parser("train", help="train the generator's models (PyTorch)",
+                             description="Train the generator's models. Run the same command "
+                             "under `torchrun --nproc_per_node N -m dyadbot.cli.main train ...` "
+                             "for DDP (see docs/training.md).")
+    train_p.set_defaults(func=lambda args: (train_p.print_help(), 2)[1])
+    tsub = train_p.add_subparsers(dest="model", metavar="MODEL", parser_class=type(train_p))
+    p = command(tsub, "vqvae", "train one stream's motion VQ-VAE",
+                "dyadbot train vqvae --stream speaker_body --data corpus -o runs/vq_speaker_body",
+                cmd_train_vqvae)
+    p.add_argument("--stream", required=True, choices=VQ_STREAM_CHOICES,
+                   help="which stream ('all': each into -o/<stream>)")
+    _common(p, "vq")
+    p = command(tsub, "face", "train the speaker face regressor (audio → jaw + expression)",
+                "dyadbot train face --data corpus -o runs/face", cmd_train_face)
+    _common(p, "face")
+    p.add_argument("--feature-cache", help="folder to cache audio features in (reused by reruns)")
+    p = command(tsub, "transformer", "train the chain transformer on VQ tokens and audio",
+                "dyadbot train transformer --data corpus --vq runs/vq -o runs/transformer",
+                cmd_train_transformer)
+    _common(p, "transformer")
+    p.add_argument("--feature-cache", help="folder to cache audio features in (reused by reruns)")
+    p.add_argument("--vq", nargs="+", metavar="RUN", default=[],
+                   help="trained VQ-VAEs: STREAM=RUN items, run folders or checkpoints, or the "
+                        "folder `train vqvae --stream all` wrote")
+    p = command(sub, "export", "export trained checkpoints to an ONNX model folder",
+                "dyadbot export runs/vq/* runs/face runs/transformer -o model", cmd_export)
+    p.add_argument("checkpoints", nargs="+", help="checkpoint files or training run folders")
+    p.add_argument("-o", "--output", required=True, help="model folder to write")
+    p.add_argument("--int8", action="store_true", help="int8 dynamic quantisation of the weights")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit("use `dyadbot train ...`")

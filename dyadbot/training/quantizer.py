@@ -1,0 +1,118 @@
+"""EMA vector quantiser with dead-code reset and codebook-usage statistics.
+
+Codes are the nearest codebook rows (L2). The codebook is not learned by gradient: it is the
+exponential moving average (decay ~0.99) of the encoder outputs assigned to each code, with
+Laplace smoothing of the counts. A code that no encoder output picked for `dead_after`
+consecutive training steps is re-initialised from a random encoder output of the current
+batch. The codebook starts from random encoder outputs of the first training batch. The
+encoder gets a commitment loss β·‖z - sg(q)‖² and the straight-through gradient.
+
+Under DDP the per-step counts and sums are all-reduced and resets are broadcast from rank 0,
+so every replica keeps the same codebook. Everything lives in buffers, so `state_dict()`
+(and a checkpoint) holds the whole EMA state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.distributed as dist
+import torch.nn.functional as F
+from torch import nn
+
+
+@dataclass
+class QuantOut:
+    quantized: torch.Tensor  # (B, C, N) straight-through output
+    indices: torch.Tensor  # (B, N) int64
+    commit_loss: torch.Tensor  # scalar
+    perplexity: torch.Tensor  # scalar, of this batch's code histogram
+    used_fraction: torch.Tensor  # scalar, share of codes picked in this batch
+    resets: int  # codes re-initialised in this step
+
+
+class EMAQuantizer(nn.Module):
+    def __init__(self, codebook_size: int, code_dim: int, decay: float = 0.99,
+                 dead_after: int = 100, eps: float = 1e-5):
+        super().__init__()
+        self.codebook_size, self.code_dim = codebook_size, code_dim
+        self.decay, self.dead_after, self.eps = decay, dead_after, eps
+        self.register_buffer("codebook", torch.randn(codebook_size, code_dim) * 0.1)
+        self.register_buffer("ema_count", torch.ones(codebook_size))
+        self.register_buffer("ema_sum", self.codebook.clone())
+        self.register_buffer("unused_steps", torch.zeros(codebook_size, dtype=torch.long))
+        self.register_buffer("total_resets", torch.zeros((), dtype=torch.long))
+        self.register_buffer("initialised", torch.zeros((), dtype=torch.bool))
+
+    def nearest(self, flat: torch.Tensor) -> torch.Tensor:
+        """Index of the nearest code for each row of (M, C)."""
+        d = (flat.pow(2).sum(1, keepdim=True) - 2 * flat @ self.codebook.t()
+             + self.codebook.pow(2).sum(1)[None, :])
+        return d.argmin(dim=1)
+
+    def lookup(self, indices: torch.Tensor) -> torch.Tensor:
+        """(B, N) indices → (B, C, N) code vectors."""
+        return F.embedding(indices, self.codebook).permute(0, 2, 1)
+
+    def forward(self, z: torch.Tensor) -> QuantOut:
+        b, c, n = z.shape
+        flat = z.permute(0, 2, 1).reshape(-1, c)
+        resets = 0
+        if self.training and not bool(self.initialised):
+            self._initialise(flat.detach())
+        idx = self.nearest(flat.detach())
+        counts = torch.bincount(idx, minlength=self.codebook_size).to(flat.dtype)
+        q = self.codebook[idx]
+        if self.training:
+            resets = self._update(flat.detach(), idx, counts)
+        commit = F.mse_loss(flat, q.detach())
+        q_st = flat + (q - flat).detach()
+        p = counts / counts.sum().clamp_min(1)
+        perplexity = torch.exp(-(p * torch.log(p.clamp_min(1e-10))).sum())
+        return QuantOut(q_st.reshape(b, n, c).permute(0, 2, 1), idx.reshape(b, n), commit,
+                        perplexity.detach(), (counts > 0).float().mean(), resets)
+
+    @torch.no_grad()
+    def _initialise(self, flat: torch.Tensor) -> None:
+        pick = flat[torch.randint(0, flat.shape[0], (self.codebook_size,), device=flat.device)]
+        pick = _broadcast(pick)
+        self.codebook.copy_(pick)
+        self.ema_sum.copy_(pick)
+        self.ema_count.fill_(1.0)
+        self.initialised.fill_(True)
+
+    @torch.no_grad()
+    def _update(self, flat: torch.Tensor, idx: torch.Tensor, counts: torch.Tensor) -> int:
+        sums = torch.zeros_like(self.ema_sum).index_add_(0, idx, flat)
+        counts = counts.clone()
+        if _distributed():
+            dist.all_reduce(counts)
+            dist.all_reduce(sums)
+        self.ema_count.mul_(self.decay).add_(counts, alpha=1 - self.decay)
+        self.ema_sum.mul_(self.decay).add_(sums, alpha=1 - self.decay)
+        total = self.ema_count.sum()
+        smoothed = (self.ema_count + self.eps) / (total + self.codebook_size * self.eps) * total
+        self.codebook.copy_(self.ema_sum / smoothed[:, None])
+        self.unused_steps.add_(1).masked_fill_(counts > 0, 0)
+        dead = self.unused_steps >= self.dead_after
+        n_dead = int(dead.sum())
+        if n_dead:
+            pick = _broadcast(flat[torch.randint(0, flat.shape[0], (n_dead,), device=flat.device)])
+            self.codebook[dead] = pick
+            self.ema_sum[dead] = pick
+            self.ema_count[dead] = 1.0
+            self.unused_steps[dead] = 0
+            self.total_resets.add_(n_dead)
+        return n_dead
+
+
+def _distributed() -> bool:
+    return dist.is_available() and dist.is_initialized() and dist.get_world_size() > 1
+
+
+def _broadcast(t: torch.Tensor) -> torch.Tensor:
+    if _distributed():
+        t = t.contiguous()
+        dist.broadcast(t, src=0)
+    return t

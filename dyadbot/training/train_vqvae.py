@@ -1,0 +1,95 @@
+"""`dyadbot train vqvae`: one stream's VQ-VAE on role windows of the training clips."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from dyadbot.errors import InputError
+from dyadbot.training import checkpoint as ck
+from dyadbot.training.config import TrainConfig
+from dyadbot.training.data import MotionStats, WindowDataset, split_clips, stream_windows
+from dyadbot.training.loop import LoopSettings, StepResult, TrainResult, TrainTask, train
+from dyadbot.training.parts import VQ_STREAMS, part_dim, stream
+from dyadbot.training.sources import Clip
+from dyadbot.training.vqvae import MotionVQVAE
+
+KIND = "vqvae"
+MAX_VAL_WINDOWS = 512
+
+
+def vqvae_task(cfg: TrainConfig, clips: Sequence[Clip], stream_name: str,
+               data_note: str = "") -> TrainTask:
+    """The TrainTask of one stream's VQ-VAE on `clips`."""
+    if stream_name not in VQ_STREAMS:
+        raise InputError(f"--stream {stream_name!r} has no VQ-VAE; choose one of "
+                         f"{', '.join(VQ_STREAMS)} (the speaker face is `dyadbot train face`)")
+    st, v = stream(stream_name), cfg.vq
+    split = split_clips(clips, cfg.val_fraction, cfg.seed)
+    arrays, windows = stream_windows(clips, split.train, stream_name, cfg.n_expr, v.seq_len, v.hop)
+    used = sorted({s for s, _ in windows})
+    if not used:
+        raise InputError(f"no {st.role} windows of {v.seq_len} frames in the training clips; "
+                         "check the 'speaking' flags of the motion or lower vq.seq_len")
+    stats = MotionStats.fit([arrays[s] for s in used])
+    offsets = [seg.start for seg in split.train]
+    dataset = WindowDataset({"motion": arrays}, windows, v.seq_len, offsets)
+    val_arrays, val_windows = stream_windows(clips, split.val, stream_name, cfg.n_expr,
+                                             v.seq_len, v.seq_len)
+    val_windows = val_windows[:MAX_VAL_WINDOWS]
+    val_x = (torch.stack([torch.from_numpy(val_arrays[s][a - split.val[s].start:
+                                                         a - split.val[s].start + v.seq_len])
+                          for s, a in val_windows]) if val_windows else None)
+    dim = part_dim(st.part, cfg.n_expr)
+
+    def step(model, batch) -> StepResult:
+        out = model(batch["motion"])
+        return StepResult(out.loss, out.metrics)
+
+    def evaluate(model) -> dict[str, float]:
+        if val_x is None:
+            return {}
+        return evaluate_vq(model, val_x.to(model.mean.device))
+
+    meta = {"config": cfg.to_dict(), "stream": stream_name, "role": st.role, "part": st.part,
+            "dim": dim, "n_expr": cfg.n_expr, "motion_stats": stats.to_dict(),
+            "data": {"source": data_note, "clips": len(clips), "train_windows": len(windows),
+                     "val_windows": len(val_windows), "val_clips": list(split.val_clips)}}
+    return TrainTask(KIND, lambda: MotionVQVAE(dim, v, stats.mean, stats.std), dataset, step,
+                     v.optim, meta, evaluate)
+
+
+def evaluate_vq(model: MotionVQVAE, x: torch.Tensor) -> dict[str, float]:
+    """Held-out reconstruction L1 (normalised units) against the mean-pose baseline."""
+    xn = (x - model.mean) / model.std
+    recon = model(x).recon
+    rn = (recon - model.mean) / model.std
+    rec = float((rn - xn).abs().mean())
+    base = float(xn.abs().mean())  # the training mean pose is 0 in normalised units
+    idx = model.encode(x).reshape(-1)
+    counts = torch.bincount(idx, minlength=model.cfg.codebook_size).double()
+    p = counts / counts.sum()
+    perplexity = float(torch.exp(-(p * torch.log(p.clamp_min(1e-12))).sum()))
+    return {"val_rec_l1": rec, "val_mean_pose_l1": base, "val_ratio": rec / max(base, 1e-12),
+            "val_rec_l1_raw": float((recon - x).abs().mean()), "val_perplexity": perplexity,
+            "val_used": float((counts > 0).double().mean())}
+
+
+def run(cfg: TrainConfig, clips: Sequence[Clip], stream_name: str, run_dir: Path,
+        settings: LoopSettings, resume: bool = False, data_note: str = "") -> TrainResult:
+    return train(vqvae_task(cfg, clips, stream_name, data_note), run_dir, settings, resume)
+
+
+def load_vqvae(path: str | Path, device: str = "cpu") -> tuple[MotionVQVAE, ck.Checkpoint]:
+    """A trained VQ-VAE (eval mode) and its checkpoint, from a file or a run folder."""
+    c = ck.load(path, map_location=device)
+    if c.kind != KIND:
+        raise InputError(f"{c.path}: is a {c.kind!r} checkpoint, not a VQ-VAE")
+    cfg = TrainConfig.from_dict(c.meta["config"], str(c.path))
+    stats = MotionStats.from_dict(c.meta["motion_stats"])
+    model = MotionVQVAE(int(c.meta["dim"]), cfg.vq, np.asarray(stats.mean), np.asarray(stats.std))
+    model.load_state_dict(c.model)
+    return model.eval().to(device), c

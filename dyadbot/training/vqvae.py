@@ -1,0 +1,115 @@
+"""Motion VQ-VAE: 1-D conv encoder (time ÷ window), EMA quantiser, 1-D conv decoder.
+
+One instance per stream (speaker body, speaker hands, listener face, listener body, listener
+hands). Input and output are a part's raw 6D(+expression) features (B, T, D); the model
+normalises with the training statistics it holds as buffers, so exported graphs take and
+give raw features. Loss: L1 reconstruction + `vel_weight` × L1 of frame differences +
+β × commitment, all in normalised units.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from dyadbot.training.config import VQConfig
+from dyadbot.training.quantizer import EMAQuantizer
+
+
+class ResBlock(nn.Module):
+    """x + conv(relu(conv(relu(x)))) with a dilated first conv."""
+
+    def __init__(self, ch: int, dilation: int = 1):
+        super().__init__()
+        self.c1 = nn.Conv1d(ch, ch, 3, padding=dilation, dilation=dilation)
+        self.c2 = nn.Conv1d(ch, ch, 1)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.c2(F.relu(self.c1(F.relu(x))))
+
+
+def _res_stack(ch: int, n: int) -> list[nn.Module]:
+    return [ResBlock(ch, 3**i) for i in range(n)]
+
+
+class MotionEncoder(nn.Module):
+    """(B, D, T) → (B, code_dim, T / window)."""
+
+    def __init__(self, dim: int, cfg: VQConfig):
+        super().__init__()
+        layers: list[nn.Module] = [nn.Conv1d(dim, cfg.hidden, 3, padding=1)]
+        for _ in range(int(np.log2(cfg.window))):
+            layers += [nn.ReLU(), nn.Conv1d(cfg.hidden, cfg.hidden, 4, stride=2, padding=1),
+                       *_res_stack(cfg.hidden, cfg.res_blocks)]
+        layers += [nn.ReLU(), nn.Conv1d(cfg.hidden, cfg.code_dim, 3, padding=1)]
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class MotionDecoder(nn.Module):
+    """(B, code_dim, N) → (B, D, N × window)."""
+
+    def __init__(self, dim: int, cfg: VQConfig):
+        super().__init__()
+        layers: list[nn.Module] = [nn.Conv1d(cfg.code_dim, cfg.hidden, 3, padding=1)]
+        for _ in range(int(np.log2(cfg.window))):
+            layers += [*_res_stack(cfg.hidden, cfg.res_blocks), nn.ReLU(),
+                       nn.Upsample(scale_factor=2, mode="nearest"),
+                       nn.Conv1d(cfg.hidden, cfg.hidden, 3, padding=1)]
+        layers += [nn.ReLU(), nn.Conv1d(cfg.hidden, dim, 3, padding=1)]
+        self.net = nn.Sequential(*layers)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.net(z)
+
+
+@dataclass
+class VQOutput:
+    recon: torch.Tensor  # (B, T, D) raw features
+    loss: torch.Tensor
+    metrics: dict[str, float]
+    indices: torch.Tensor  # (B, T / window)
+
+
+class MotionVQVAE(nn.Module):
+    def __init__(self, dim: int, cfg: VQConfig, mean: np.ndarray | None = None,
+                 std: np.ndarray | None = None):
+        super().__init__()
+        self.dim, self.cfg = dim, cfg
+        self.register_buffer("mean", torch.as_tensor(np.zeros(dim) if mean is None else mean,
+                                                     dtype=torch.float32).clone())
+        self.register_buffer("std", torch.as_tensor(np.ones(dim) if std is None else std,
+                                                    dtype=torch.float32).clone())
+        self.encoder = MotionEncoder(dim, cfg)
+        self.quantizer = EMAQuantizer(cfg.codebook_size, cfg.code_dim, cfg.decay, cfg.dead_after)
+        self.decoder = MotionDecoder(dim, cfg)
+
+    def encode(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, D) raw features → (B, T / window) code indices (T a multiple of window)."""
+        z = self.encoder(((x - self.mean) / self.std).transpose(1, 2))
+        b, c, n = z.shape
+        return self.quantizer.nearest(z.permute(0, 2, 1).reshape(-1, c)).reshape(b, n)
+
+    def decode(self, indices: torch.Tensor) -> torch.Tensor:
+        """(B, N) code indices → (B, N × window, D) raw features."""
+        y = self.decoder(self.quantizer.lookup(indices)).transpose(1, 2)
+        return y * self.std + self.mean
+
+    def forward(self, x: torch.Tensor) -> VQOutput:
+        xn = (x - self.mean) / self.std
+        q = self.quantizer(self.encoder(xn.transpose(1, 2)))
+        yn = self.decoder(q.quantized).transpose(1, 2)
+        rec = F.l1_loss(yn, xn)
+        vel = F.l1_loss(yn[:, 1:] - yn[:, :-1], xn[:, 1:] - xn[:, :-1])
+        loss = rec + self.cfg.vel_weight * vel + self.cfg.beta * q.commit_loss
+        metrics = {"rec_l1": float(rec.detach()), "vel_l1": float(vel.detach()),
+                   "commit": float(q.commit_loss.detach()),
+                   "perplexity": float(q.perplexity), "used": float(q.used_fraction),
+                   "resets": float(q.resets)}
+        return VQOutput(yn * self.std + self.mean, loss, metrics, q.indices)
