@@ -161,8 +161,8 @@ def synth_corpus(spec: CorpusSpec, params: RuleParams | None = None, progress: b
     for c in clips:
         total.update(c["counts"])
     info = {
-        "format": FORMAT, "version": VERSION, "seed": spec.seed, "hours": spec.hours,
-        "clip_seconds": spec.clip_seconds, "n_clips": len(clips),
+        "format": FORMAT, "version": VERSION, "seed": int(spec.seed), "hours": float(spec.hours),
+        "clip_seconds": float(spec.clip_seconds), "n_clips": len(clips),
         "seconds": round(sum(c["seconds"] for c in clips), 3), "sample_rate": SR, "fps": FPS,
         "expression_dim": 100, "espeak_ng": espeak_version(),
         "identities": [i.to_dict() for i in identities],
