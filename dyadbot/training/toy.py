@@ -56,8 +56,9 @@ def toy_motion(seconds: float = 8.0, seed: int = 0, fps: float = 30.0,
         audio[p] += 0.3 * env_a * sum(np.sin(2 * np.pi * k * f0 * ts) / k for k in (1, 2, 3))
         env_f = np.clip(np.sin(syll * t), 0, None) * speaking[p]
         poses[p, :, L.pose_columns(L.JAW)[0]] = 0.25 * env_f
-        expr[p] = _smooth(rng, t, n_expr, 0.5) * gain
-        expr[p, :, 0] += env_f
+        mouth = np.random.default_rng(7).normal(0, 0.5, n_expr)  # how speech moves the face
+        mouth[0] = 1.0
+        expr[p] = _smooth(rng, t, n_expr, 0.1) * gain + env_f[:, None] * mouth[None]
     motion = DyadMotion(fps, poses, expr, np.zeros((2, n, 3)), np.zeros((2, 10)), speaking,
                         (f"toy{seed % 3}a", f"toy{seed % 3}b"), f"toy clip {seed}")
     return motion, audio.astype(np.float32)

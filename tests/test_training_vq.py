@@ -1,0 +1,115 @@
+"""VQ-VAE side: 6D rotations, parts, the EMA quantiser's dead-code reset, training quality."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from dyadbot import smplx_layout as L  # noqa: E402
+from dyadbot.training import rotation6d as R  # noqa: E402
+from dyadbot.training.config import load_config  # noqa: E402
+from dyadbot.training.curves import read_curve  # noqa: E402
+from dyadbot.training.loop import LoopSettings  # noqa: E402
+from dyadbot.training.parts import part_dim, part_features, write_part  # noqa: E402
+from dyadbot.training.quantizer import EMAQuantizer  # noqa: E402
+from dyadbot.training.toy import toy_clips, toy_motion  # noqa: E402
+from dyadbot.training.train_vqvae import load_vqvae, run  # noqa: E402
+
+torch.set_num_threads(1)
+
+
+def test_sixd_round_trip_numpy_and_torch_agree():
+    rv = np.random.default_rng(0).normal(0, 1.0, (50, 3))
+    sixd = R.rotvec_to_sixd(rv)
+    np.testing.assert_allclose(R.sixd_to_rotvec(sixd), rv, atol=1e-9)
+    t6 = R.rotvec_to_sixd_torch(torch.from_numpy(rv))
+    np.testing.assert_allclose(t6.numpy(), sixd, atol=1e-12)
+    np.testing.assert_allclose(R.sixd_to_matrix_torch(t6).numpy(), R.sixd_to_matrix(sixd), atol=1e-12)
+    # any 6 numbers give a proper rotation
+    m = R.sixd_to_matrix(np.random.default_rng(1).normal(size=(20, 6)))
+    np.testing.assert_allclose(m @ np.swapaxes(m, -1, -2), np.broadcast_to(np.eye(3), m.shape), atol=1e-9)
+    np.testing.assert_allclose(np.linalg.det(m), 1.0, atol=1e-9)
+
+
+@pytest.mark.parametrize("part,n_expr,dim", [("body", 10, 6 * len(L.UPPER_BODY)),
+                                             ("hands", 10, 6 * len(L.HANDS)),
+                                             ("face", 10, 16), ("face", 100, 106)])
+def test_part_features_round_trip(part, n_expr, dim):
+    motion, _ = toy_motion(2.0, seed=3)
+    poses, expr = motion.poses[0], motion.expressions[0]
+    feats = part_features(poses, expr, part, n_expr)
+    assert feats.shape == (motion.n_frames, dim) == (motion.n_frames, part_dim(part, n_expr))
+    out_p, out_e = np.zeros_like(poses), np.zeros((motion.n_frames, 10))
+    write_part(out_p, out_e, part, feats)
+    from dyadbot.training.parts import PART_JOINTS
+
+    cols = L.pose_columns(PART_JOINTS[part])
+    np.testing.assert_allclose(out_p[:, cols], poses[:, cols], atol=1e-5)
+    assert not np.any(np.delete(out_p, cols, axis=1))
+    if part == "face":
+        np.testing.assert_allclose(out_e, expr, atol=1e-5)  # E=100 rows are zero-padded
+
+
+def test_dead_codes_are_reset_from_batch_outputs():
+    torch.manual_seed(0)
+    q = EMAQuantizer(codebook_size=16, code_dim=4, decay=0.9, dead_after=5).train()
+    x = torch.randn(8, 4, 32) * 0.1  # data near the origin
+    q(x)  # initialises from the batch
+    with torch.no_grad():  # send half of the codes far away: nothing will ever pick them
+        q.codebook[8:] = 100.0
+        q.ema_sum[8:] = 100.0
+    resets = [q(torch.randn(8, 4, 32) * 0.1).resets for _ in range(8)]
+    assert sum(resets) >= 8 and int(q.total_resets) == sum(resets)
+    assert float(q.codebook[8:].abs().max()) < 1.0  # re-initialised from encoder outputs
+    out = q(x)
+    assert 1.0 <= float(out.perplexity) <= 16 and 0 < float(out.used_fraction) <= 1
+    assert out.indices.shape == (8, 32) and out.quantized.shape == x.shape
+
+
+def test_eval_mode_leaves_the_codebook_alone():
+    q = EMAQuantizer(8, 3).train()
+    q(torch.randn(2, 3, 10))
+    q.eval()
+    before = q.codebook.clone()
+    q(torch.randn(2, 3, 10) + 5)
+    assert torch.equal(before, q.codebook)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    cfg = load_config("tiny", ["vq.optim.steps=300", "val_every=100", "ckpt_every=300"])
+    clips = toy_clips(5, 8.0, seed=10, audio=False)
+    run_dir = tmp_path_factory.mktemp("vq") / "speaker_body"
+    return run(cfg, clips, "speaker_body", run_dir, LoopSettings.of(cfg, progress=False)), run_dir
+
+
+def test_tiny_vq_loss_falls_and_beats_mean_pose_on_held_out_motion(trained):
+    result, run_dir = trained
+    rows = read_curve(run_dir / "train.csv")
+    assert rows[-1]["step"] == 300
+    assert np.mean([r["loss"] for r in rows[-3:]]) < 0.85 * np.mean([r["loss"] for r in rows[:3]])
+    val = result.val
+    assert val["val_rec_l1"] < 0.85 * val["val_mean_pose_l1"], val
+    assert (run_dir / "loss.png").stat().st_size > 1000
+
+
+def test_codebook_usage_is_logged(trained):
+    _, run_dir = trained
+    rows = read_curve(run_dir / "train.csv")
+    for key in ("perplexity", "used", "resets"):
+        assert key in rows[0]
+    assert all(1 <= r["perplexity"] <= 32 for r in rows)
+    assert sum(r["resets"] for r in rows) > 0  # tiny data leaves codes unused: they get reset
+    assert "val_perplexity" in read_curve(run_dir / "val.csv")[0]
+
+
+def test_trained_vq_round_trips_through_codes(trained):
+    _, run_dir = trained
+    vq, ckpt = load_vqvae(run_dir)
+    assert ckpt.meta["stream"] == "speaker_body" and ckpt.step == 300
+    x = torch.randn(2, 32, vq.dim) * vq.std + vq.mean
+    idx = vq.encode(x)
+    assert idx.shape == (2, 8) and idx.dtype == torch.int64
+    assert vq.decode(idx).shape == (2, 32, vq.dim)
