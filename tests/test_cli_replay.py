@@ -134,8 +134,20 @@ def test_no_traceback_from_the_installed_command(tmp_path):
 
 
 def test_help_of_every_command_has_an_example(capsys):
+    """Every leaf command (groups like `corpus synth` included) shows an example in --help."""
+    import argparse
+
     from dyadbot.cli.main import build_parser
 
-    sub = next(a for a in build_parser()._actions if a.dest == "command")
-    for name, parser in sub.choices.items():
+    def leaves(parser, name):
+        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        if not subs:
+            yield name, parser
+        for action in subs:
+            for child_name, child in action.choices.items():
+                yield from leaves(child, f"{name} {child_name}")
+
+    found = list(leaves(build_parser(), "dyadbot"))
+    assert len(found) >= 6
+    for name, parser in found:
         assert "Example:" in parser.format_help(), name
