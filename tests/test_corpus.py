@@ -305,3 +305,28 @@ def test_missing_espeak_is_a_clear_input_error(tmp_path, monkeypatch, capsys):
     rc = main(["corpus", "synth", "--hours", "0.001", "-o", str(tmp_path / "y"), "-q"])
     err = capsys.readouterr().err
     assert rc == 2 and "espeak-ng" in err and len(err.strip().splitlines()) == 1
+
+
+@needs_espeak
+def test_emotion_changes_the_voice():
+    """happy: higher, wider pitch and faster; sad: lower, flatter and slower (same words, same person)."""
+    import itertools
+
+    from dyadbot.audio.pitch import pitch_features
+    from dyadbot.corpus import make_identities
+    from dyadbot.corpus.speech import SR, speak_words
+    from dyadbot.corpus.text import word_stream
+
+    who = make_identities(0)[0]
+    tokens = list(itertools.islice(word_stream(np.random.default_rng(1)), 10))
+    got = {}
+    for emotion in ("sad", "neutral", "happy"):
+        s = speak_words(tokens, who, emotion, 1.0, False, np.random.default_rng(2))
+        pf = pitch_features(s.samples, SR, np.arange(int(s.duration * FPS)) / FPS)
+        st = 12 / np.log(2) * pf.log_f0[pf.voiced[:, 0] > 0, 0]
+        got[emotion] = (np.median(st), np.subtract(*np.percentile(st, [90, 10])), len(tokens) / s.duration)
+    (sad_f0, sad_range, sad_rate), (f0, _, rate), (happy_f0, happy_range, happy_rate) = (
+        got["sad"], got["neutral"], got["happy"])
+    assert sad_f0 < f0 < happy_f0
+    assert sad_range < happy_range
+    assert sad_rate < rate < happy_rate

@@ -95,7 +95,7 @@ def _deviation(rv: np.ndarray) -> np.ndarray:
 
 def measure_motion(poses: np.ndarray, fps: float) -> MotionFigures:
     """The figures of `MotionFigures` for one person's (T, 165) poses."""
-    poses = np.asarray(poses, dtype=np.float64)
+    poses = np.array(poses, dtype=np.float64)  # a writable copy (scipy needs one)
     T = poses.shape[0]
     rv = L.as_joint_rotvecs(poses)
 

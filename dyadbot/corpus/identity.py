@@ -54,7 +54,7 @@ def make_identities(seed: int, n: int = 8) -> list[Identity]:
         w = rng.dirichlet([6.0, 3.0, 1.5])
         out.append(Identity(
             name=f"id{i:02d}", voice=voice,
-            pitch=int(rng.integers(52, 68) if female else rng.integers(32, 48)),
+            pitch=int(rng.integers(58, 72) if female else rng.integers(44, 56)),
             speed=int(rng.integers(150, 186)),
             gesture_rate=round(float(rng.uniform(0.45, 0.9)), 3),
             gesture_amplitude=round(float(rng.uniform(0.7, 1.3)), 3),

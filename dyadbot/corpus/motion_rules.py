@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
-from scipy.ndimage import gaussian_filter1d, uniform_filter1d
+from scipy.ndimage import gaussian_filter1d, maximum_filter1d, uniform_filter1d
 from scipy.spatial.transform import Rotation
 
 from dyadbot import smplx_layout as L
@@ -27,8 +27,11 @@ EXPRESSION_DIM = 100  # FLAME's 100 coefficients, as BEAT2 stores them
 class MotionParams:
     """Sizes and timings of the motion rules (radians, seconds)."""
 
-    stroke_size: float = BEAT2.shoulder_dev_p95  # shoulder swing of a loud stroke (BEAT2 p95)
-    elbow_ratio: float = round(BEAT2.elbow_dev_p95 / BEAT2.shoulder_dev_p95 / 2, 3)  # elbow / shoulder
+    # shoulder swing of a loud stroke: 1.8 x BEAT2's p95 shoulder deviation, so that the
+    # corpus's speaking-frame p95 comes out near BEAT2's (strokes are brief excursions)
+    stroke_size: float = round(1.8 * BEAT2.shoulder_dev_p95, 3)
+    elbow_ratio: float = round(BEAT2.elbow_dev_p95 / BEAT2.shoulder_dev_p95, 3)  # elbow / shoulder (BEAT2 p95s)
+    wrist_ratio: float = round(0.5 * BEAT2.wrist_dev_p95 / BEAT2.shoulder_dev_p95, 3)  # wrist flick
     prep: float = 0.6  # preparation starts this long before the stroke
     stroke_half: float = 0.08  # the stroke's fast phase lasts ±this around the stroke time
     stroke_hold: float = 0.3  # fraction of the excursion kept after the stroke ...
@@ -36,18 +39,18 @@ class MotionParams:
     nod_width: float = 0.5  # a nod's down-and-up lasts this long, lowest at the event time
     speaker_nod_scale: float = 0.6  # a speaker's accent nod is this much of their listener nod
     neck_share: float = 0.35  # share of a nod (and of gaze noise) taken by the neck
-    jaw_max: float = round(1.5 * BEAT2.jaw_open_p95, 3)  # jaw opening at loud speech
+    jaw_max: float = BEAT2.jaw_open_p95  # jaw opening at loud speech (BEAT2 p95)
     mouth_open: float = 0.5  # FLAME "mouth_open" cue per unit loudness
     smile_size: float = round(SMILE_SPAN, 3)  # a full smile (BEAT2's 5-95 % span of the cue)
     smile_rise: float = 0.4
     smile_decay: float = 0.6
     happy_smile: float = 0.3  # a happy speaker's baseline smile, in smile_size units
-    head_noise: float = 0.035  # std of slow head wander per axis
+    head_noise: tuple[float, float, float] = (0.035, 0.08, 0.08)  # slow head wander std: pitch, yaw, roll
     spine_noise: float = 0.012
     arm_noise: float = 0.03
     noise_sigma: float = 0.6  # seconds: smoothing of the wander
     breath_size: float = 0.012
-    emotion_ramp: float = 0.4  # emotion posture fades in and out over this long
+    emotion_ramp: float = 0.8  # emotion posture fades in and out over this long
     lean_ramp: float = 1.5
     listener_mirror: float = 0.3  # share of the speaker's emotion a listener takes on
 
@@ -195,16 +198,23 @@ def person_motion(inp: PersonInput, p: MotionParams, rng: np.random.Generator) -
     d = _Deltas(T)
     expr = np.zeros((T, EXPRESSION_DIM))
 
-    # emotion posture while speaking, faded in and out
+    # emotion posture while speaking: it settles in the `emotion_ramp` before a turn starts
+    # and leaves in the one after it ends, so it never shifts a nod or stroke inside the turn
     ramp = max(1, int(round(p.emotion_ramp * fps)))
     emo = uniform_filter1d(inp.emotion, ramp, axis=0, mode="nearest")
-    talk = uniform_filter1d(inp.speaking.astype(float), ramp, mode="nearest")
+
+    def settled(mask: np.ndarray) -> np.ndarray:
+        grown = maximum_filter1d(mask.astype(float), 2 * (ramp // 2) + 1, mode="nearest")
+        return uniform_filter1d(grown, ramp, mode="nearest")
+
     for k, name in enumerate(EMOTIONS):
+        w = settled(inp.speaking & (inp.emotion[:, k] > 0.5))
         for joint, rv in POSTURE[name].items():
-            d.add(joint, (emo[:, k] * talk)[:, None] * np.asarray(rv)[None, :])
+            d.add(joint, w[:, None] * np.asarray(rv)[None, :])
 
     # beat gestures: shoulder swing and elbow bend follow the gesture profile
-    arm = {s: {"shoulder": np.zeros((T, 3)), "elbow": np.zeros((T, 3)), "open": np.zeros(T)}
+    arm = {s: {"shoulder": np.zeros((T, 3)), "elbow": np.zeros((T, 3)), "wrist": np.zeros((T, 3)),
+               "open": np.zeros(T)}
            for s in ("left", "right")}
     for s in inp.strokes:
         direction, elbow, _, opening = GESTURE[s.emotion]
@@ -214,10 +224,13 @@ def person_motion(inp: PersonInput, p: MotionParams, rng: np.random.Generator) -
             arm[side]["shoulder"][lo:hi] += g[:, None] * _mirror(direction, side)[None, :]
             bend = _mirror((0.0, -p.elbow_ratio * elbow, 0.0), side)
             arm[side]["elbow"][lo:hi] += g[:, None] * bend[None, :]
+            flick = _mirror((0.0, 0.0, -p.wrist_ratio), side)  # the hand tips down with the beat
+            arm[side]["wrist"][lo:hi] += g[:, None] * flick[None, :]
             arm[side]["open"][lo:hi] += opening * g / max(p.stroke_size, 1e-6)
     for side, sign in (("left", -1.0), ("right", 1.0)):
         d.add(f"{side}_shoulder", arm[side]["shoulder"])
         d.add(f"{side}_elbow", arm[side]["elbow"])
+        d.add(f"{side}_wrist", arm[side]["wrist"])
         for finger in _FINGERS:
             for level, curl in enumerate(BEAT2.finger_curl):
                 z = np.zeros((T, 3))
@@ -244,9 +257,9 @@ def person_motion(inp: PersonInput, p: MotionParams, rng: np.random.Generator) -
         d.add(f"{side}_collar", z)
 
     # slow wander (smoothed noise) on the head, spine and arms; gaze stays on the partner
-    def wander(size: float) -> np.ndarray:
+    def wander(size) -> np.ndarray:
         x = gaussian_filter1d(rng.standard_normal((T, 3)), p.noise_sigma * fps, axis=0, mode="reflect")
-        return size * x / max(float(x.std()), 1e-9)
+        return np.asarray(size) * x / np.maximum(x.std(axis=0), 1e-9)
 
     head = wander(p.head_noise)
     d.add("head", (1 - p.neck_share) * head)
@@ -262,8 +275,9 @@ def person_motion(inp: PersonInput, p: MotionParams, rng: np.random.Generator) -
     for k, w in L.EXPRESSION_CUES["mouth_open"].items():
         expr[:, k] += p.mouth_open * w * env
 
-    # smiles: the listener's reactions plus a happy speaker's baseline
-    smile = p.happy_smile * p.smile_size * emo[:, EMOTIONS.index("happy")] * talk
+    # smiles: the listener's reactions plus a baseline with a happy speaker (a listener takes
+    # on `listener_mirror` of the speaker's happiness)
+    smile = p.happy_smile * p.smile_size * emo[:, EMOTIONS.index("happy")]
     for s in inp.smiles:
         lo = np.searchsorted(t, s.time)
         hi = np.searchsorted(t, s.time + p.smile_rise + s.hold + p.smile_decay)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import io
 import shutil
 import subprocess
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from functools import lru_cache
 
@@ -46,10 +47,11 @@ class Prosody:
 
 # happy: higher, wider pitch and faster; sad: lower, flatter and slower (and quieter).
 PROSODY = {
-    "neutral": Prosody(0, 12, 14, 1.5, 1.0, 1.0, (0.03, 0.08)),
-    "happy": Prosody(8, 20, 12, 1.5, 1.12, 1.1, (0.02, 0.06)),
-    "sad": Prosody(-8, 5, 6, 0.7, 0.85, 0.85, (0.06, 0.12)),
+    "neutral": Prosody(0, 14, 14, 1.5, 1.0, 1.0, (0.03, 0.08)),
+    "happy": Prosody(16, 26, 14, 1.5, 1.15, 1.1, (0.02, 0.06)),
+    "sad": Prosody(-10, 5, 6, 0.7, 0.82, 0.85, (0.06, 0.12)),
 }
+PITCH_FLOOR = 34  # lower -p values reach the 75 Hz floor of the pitch tracker (octave errors)
 STRESS_LOUDNESS = 1.25  # amplitude factor of a stressed word
 BACKCHANNEL_LOUDNESS = 0.7
 
@@ -61,6 +63,11 @@ def espeak_path() -> str:
         raise InputError("espeak-ng is not installed (needed to synthesise the corpus speech); "
                          "install it, e.g. `sudo apt-get install espeak-ng`, and run again")
     return path
+
+
+@lru_cache(maxsize=1)
+def _pool() -> ThreadPoolExecutor:
+    return ThreadPoolExecutor(max_workers=4, thread_name_prefix="espeak")
 
 
 @lru_cache(maxsize=8192)
@@ -116,7 +123,7 @@ def word_pitch(who: Identity, pros: Prosody, tok: Token, pos: int, last: bool,
         p += pros.accent
     if last:
         p += pros.accent if question else -pros.final_drop
-    return int(np.clip(round(p), 0, 99))
+    return int(np.clip(round(p), PITCH_FLOOR, 99))
 
 
 def speak_words(tokens: list[Token], who: Identity, emotion: str, loudness: float,
@@ -124,13 +131,18 @@ def speak_words(tokens: list[Token], who: Identity, emotion: str, loudness: floa
     """Synthesise a phrase (the last token is its end) and join the words."""
     pros = PROSODY[emotion]
     speed = int(round(who.speed * pros.speed))
-    parts, words, pitches, t = [], [], [], 0.0
+    calls = []
     for i, tok in enumerate(tokens):
         last = i == len(tokens) - 1
         p = word_pitch(who, pros, tok, i, last, question, float(rng.uniform(-2, 2)))
         amp = int(np.clip(round(100 * loudness * pros.loudness * (STRESS_LOUDNESS if tok.stressed else 1.0)), 10, 200))
         punct = ("?" if question else ".") if last else ","
-        y = synth_word(tok.text + punct, who.voice, p, speed, amp)
+        calls.append((tok.text + punct, who.voice, p, speed, amp))
+    # espeak-ng runs as separate processes, so a few at once use the cores while we wait
+    samples = list(_pool().map(lambda c: synth_word(*c), calls))
+    parts, words, pitches, t = [], [], [], 0.0
+    for i, (tok, y, call) in enumerate(zip(tokens, samples, calls, strict=True)):
+        p = call[2]
         if i:
             gap = np.zeros(int(round(rng.uniform(*pros.word_gap) * SR)), np.float32)
             parts.append(gap)
