@@ -45,6 +45,7 @@ def open_robot(robot: RobotDescription, port: str, *, calibration: Calibration |
                    retries=robot.bus.retries if retries is None else retries).open()
     try:
         verify_servos(bus, robot, jm)
+        set_return_delay(bus, robot)
     except BaseException:
         bus.close()
         raise
@@ -104,3 +105,21 @@ def _nothing_answers(bus: ServoBus, robot: RobotDescription) -> str:
             probe.close()
     return (f"{base} (other baud rates tried too); check the servos' power and the cable, "
             f"or find them with `dyadbot scan --port {bus.path}`")
+
+
+def set_return_delay(bus: ServoBus, robot: RobotDescription) -> None:
+    """Set robot.toml's Return Delay Time where torque is off (an EEPROM write moves nothing).
+
+    Servos left at a longer delay (torque on) get that delay added to the reply timeout."""
+    unit = bus.table.return_delay_unit_us
+    want = int(round(robot.bus.return_delay_us / unit))
+    longest = want
+    for j in robot.joints:
+        value, _ = bus.read(j.id, "return_delay", attempts=3)
+        if value is None or value == want:
+            continue
+        torque, _ = bus.read(j.id, "torque_enable", attempts=3)
+        if torque == 0 and bus.write_eeprom(j.id, "return_delay", want):
+            continue
+        longest = max(longest, value)
+    bus.port.timeout_ms += len(robot.joints) * (longest - want) * unit / 1000.0

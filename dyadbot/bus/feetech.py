@@ -56,8 +56,8 @@ VENDOR = Vendor(
     table=TABLE,
     sdk=scservo_sdk,
     make_packet_handler=lambda: scservo_sdk.PacketHandler(0),
-    # FF FF ID LEN INST ... CHK = 5; status FF FF ID LEN ERR ... CHK = 6.
-    packets=PacketSizes(instruction_overhead=5, status_overhead=6, sync_header=2),
+    # FF FF ID LEN INST ... CHK = 6; status FF FF ID LEN ERR ... CHK = 6.
+    packets=PacketSizes(instruction_overhead=6, status_overhead=6, sync_header=2),
     broadcast_ping=False,
     health_register="status",
     error_bits=ERROR_BITS,

@@ -10,69 +10,67 @@ result never exceeds a cap even when a tick runs late (the servo then only moves
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 
-def _v_stop(distance: float, adt: float, dt: float) -> float:
+def v_stop(distance: np.ndarray, adt: np.ndarray, dt: float) -> np.ndarray:
     """Fastest speed from which braking in steps of a·dt stops within `distance`.
 
     The a·dt²/8 margin covers the discrete sum; one last step of at most a·dt is allowed
     so that tiny errors still close."""
-    d = max(0.0, distance - adt * dt / 8.0)
-    v = adt * (math.sqrt(0.25 + 2.0 * d / (adt * dt)) - 0.5)
-    return max(v, min(max(distance, 0.0) / dt, adt))
+    distance = np.maximum(distance, 0.0)
+    d = np.maximum(0.0, distance - adt * dt / 8.0)
+    v = adt * (np.sqrt(0.25 + 2.0 * d / (adt * dt)) - 0.5)
+    return np.maximum(v, np.minimum(distance / dt, adt))
 
 
 class Limiter:
     def __init__(self, lower, upper, vmax, amax, dt: float, max_step=None):
-        n = len(lower)
-        self.lower = [float(v) for v in lower]
-        self.upper = [float(v) for v in upper]
-        self.amax = [float(v) for v in amax]
+        self.lower = np.array(lower, dtype=float)
+        self.upper = np.array(upper, dtype=float)
+        self.amax = np.array(amax, dtype=float)
         self.dt = float(dt)
-        steps = [v * self.dt for v in vmax] if max_step is None else \
-            [float(s) for s in np.broadcast_to(np.asarray(max_step, dtype=float), (n,))]
-        self.vmax = [min(float(v), s / self.dt) for v, s in zip(vmax, steps, strict=True)]
-        self.q = [0.0] * n
-        self.v = [0.0] * n
+        vmax = np.array(vmax, dtype=float)
+        if max_step is not None:
+            vmax = np.minimum(vmax, np.broadcast_to(np.asarray(max_step, dtype=float), vmax.shape) / self.dt)
+        self.vmax = vmax
+        self.adt = self.amax * self.dt
+        self.q = np.zeros_like(self.lower)
+        self.v = np.zeros_like(self.lower)
 
     def reset(self, q, v=None) -> None:
         """Start from position `q` (clamped into the limits) with velocity `v` (default rest)."""
-        self.q = [min(max(float(x), lo), hi) for x, lo, hi in zip(q, self.lower, self.upper, strict=True)]
-        self.v = [0.0] * len(self.q) if v is None else [float(x) for x in v]
+        self.q = np.clip(np.asarray(q, dtype=float), self.lower, self.upper)
+        self.v = np.zeros_like(self.q) if v is None else np.asarray(v, dtype=float).copy()
 
-    def stopping_point(self) -> list[float]:
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.q.copy(), self.v.copy()
+
+    def restore(self, state: tuple[np.ndarray, np.ndarray]) -> None:
+        self.q, self.v = state[0].copy(), state[1].copy()
+
+    def stopping_point(self) -> np.ndarray:
         """Where each joint comes to rest braking at its acceleration cap from now."""
-        out = []
-        for q, v, a, lo, hi in zip(self.q, self.v, self.amax, self.lower, self.upper, strict=True):
-            d = v * abs(v) / (2 * a) + v * self.dt / 2
-            out.append(min(max(q + d, lo), hi))
-        return out
+        d = self.v * np.abs(self.v) / (2 * self.amax) + self.v * self.dt / 2
+        return np.clip(self.q + d, self.lower, self.upper)
 
     @property
     def at_rest(self) -> bool:
-        return all(abs(v) < 1e-9 for v in self.v)
+        return bool(np.all(np.abs(self.v) < 1e-9))
 
-    def step(self, target, velocity=None) -> list[float]:
+    def step(self, target, velocity=None) -> np.ndarray:
         """Next commanded positions toward `target` (rad), given its velocity (rad/s) if known."""
-        dt = self.dt
-        vt_all = velocity if velocity is not None else (0.0,) * len(self.q)
-        q_out, v_out = [], []
-        for x, vt, q, v, lo, hi, vm, am in zip(target, vt_all, self.q, self.v, self.lower,
-                                               self.upper, self.vmax, self.amax, strict=True):
-            x = min(max(float(x), lo), hi)
-            adt = am * dt
-            vt = min(max(float(vt), -vm), vm)
-            e = x - vt * dt - q  # error against where the target was one tick ago
-            v_des = vt + math.copysign(min(abs(e) / dt, _v_stop(abs(e), adt, dt)), e)
-            v_des = min(max(v_des, -vm), vm)
-            v_des = min(v_des, _v_stop(hi - q, adt, dt))
-            v_des = max(v_des, -_v_stop(q - lo, adt, dt))
-            v_new = min(max(v_des, v - adt), v + adt)
-            q_new = min(max(q + v_new * dt, lo), hi)
-            q_out.append(q_new)
-            v_out.append((q_new - q) / dt)
-        self.q, self.v = q_out, v_out
-        return q_out
+        dt, q, v, lo, hi, vm, adt = self.dt, self.q, self.v, self.lower, self.upper, self.vmax, self.adt
+        x = np.clip(np.asarray(target, dtype=float), lo, hi)
+        vt = np.zeros_like(q) if velocity is None else np.clip(np.asarray(velocity, dtype=float), -vm, vm)
+        e = x - vt * dt - q  # error against where the target was one tick ago
+        ae = np.abs(e)
+        v_des = vt + np.sign(e) * np.minimum(ae / dt, v_stop(ae, adt, dt))
+        v_des = np.clip(v_des, -vm, vm)
+        v_des = np.minimum(v_des, v_stop(hi - q, adt, dt))
+        v_des = np.maximum(v_des, -v_stop(q - lo, adt, dt))
+        v_new = np.clip(v_des, v - adt, v + adt)
+        q_new = np.clip(q + v_new * dt, lo, hi)
+        self.v = (q_new - q) / dt
+        self.q = q_new
+        return q_new

@@ -15,7 +15,7 @@ import sys
 import threading
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -36,6 +36,7 @@ EXIT_OK, EXIT_FAULT, EXIT_INTERRUPTED = 0, 1, 130
 @dataclass
 class PlayOptions:
     settings: StreamSettings = field(default_factory=StreamSettings)
+    rates: Mapping[str, float] | None = None  # per-robot control rate (Hz) overriding settings
     stop_others_on_fault: bool = True
     telemetry_path: str | Path | None = None  # JSON lines
     telemetry_every_s: float = 1.0
@@ -79,6 +80,12 @@ class PlayReport:
         return lines
 
 
+def _settings_for(opts: PlayOptions, name: str) -> StreamSettings:
+    if opts.rates and name in opts.rates:
+        return replace(opts.settings, rate_hz=float(opts.rates[name]))
+    return opts.settings
+
+
 def _robots(traj: Trajectory, ports: Mapping[str, str], robots) -> dict[str, RobotDescription]:
     given: dict[str, RobotDescription] = {}
     if isinstance(robots, Mapping):
@@ -100,11 +107,11 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
     RobotDescriptionError) before anything moves when the input is wrong. Faults while
     running are reported in the returned PlayReport after the robots have been stopped."""
     opts = options or PlayOptions()
-    s = opts.settings
     if not ports:
         raise BusError("no port given; name one per robot, e.g. --port desk-dxl=/dev/ttyUSB0")
     descriptions = _robots(traj, ports, robots)
-    targets = {name: ticks_from_track(traj.times, track_positions(traj, r), s.dt)
+    settings = {name: _settings_for(opts, name) for name in descriptions}
+    targets = {name: ticks_from_track(traj.times, track_positions(traj, r), settings[name].dt)
                for name, r in descriptions.items()}
 
     control = StopControl(opts.stop_others_on_fault)
@@ -114,7 +121,7 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
             cal = opts.calibration if opts.calibration == AUTO else opts.calibration.get(name, AUTO)  # type: ignore[union-attr]
             opened.append(open_robot(robot, ports[name], calibration=cal, timeout_ms=opts.timeout_ms,
                                      retries=opts.retries))
-        streamers = [RobotStreamer(rb, s, control) for rb in opened]
+        streamers = [RobotStreamer(rb, settings[rb.robot.name], control) for rb in opened]
         starts = {st.name: st.read_start_pose() for st in streamers}
     except BaseException:
         for rb in opened:
@@ -122,8 +129,8 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
         raise
 
     startup = max(st.startup_duration(starts[st.name], targets[st.name][0]) for st in streamers)
-    plans = {st.name: Plan.build(st.limiter_clamp(starts[st.name]), startup, targets[st.name], s.dt)
-             for st in streamers}
+    plans = {st.name: Plan.build(st.limiter_clamp(starts[st.name]), startup, targets[st.name],
+                                 st.settings.dt) for st in streamers}
     warnings = [w for rb in opened for w in rb.bus.warnings]
     with _signals(control, opts.handle_signals):
         try:
@@ -154,13 +161,14 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
 
 def _run_threads(streamers: list[RobotStreamer], plans: dict[str, Plan], starts: dict[str, np.ndarray],
                  control: StopControl, opts: PlayOptions) -> None:
-    s = opts.settings
-    clock = DeadlineClock.starting_in(0.02, s.dt)
-    threads = [threading.Thread(target=st.run, args=(clock, plans[st.name], st.limiter_clamp(starts[st.name])),
+    t0 = time.monotonic() + 0.02  # one start time for every bus
+    clocks = {st.name: DeadlineClock(t0, st.settings.dt) for st in streamers}
+    threads = [threading.Thread(target=st.run, args=(clocks[st.name], plans[st.name],
+                                                     st.limiter_clamp(starts[st.name])),
                                 name=f"stream {st.name}", daemon=True) for st in streamers]
     show_status = sys.stderr.isatty() if opts.status is None else opts.status
     writer = TelemetryWriter(opts.telemetry_path) if opts.telemetry_path else None
-    total = max(len(p.positions) for p in plans.values()) * s.dt
+    total = max(len(plans[st.name].positions) * st.settings.dt for st in streamers)
     old_interval = sys.getswitchinterval()
     sys.setswitchinterval(min(old_interval, 0.001))  # hand the GIL over quickly between buses
     for th in threads:
@@ -175,14 +183,14 @@ def _run_threads(streamers: list[RobotStreamer], plans: dict[str, Plan], starts:
             now = time.monotonic()
             if show_status:
                 parts = {st.name: st.stats.window(max(0, len(st.stats.starts) - 200)) for st in streamers}
-                print("\r" + status_line(parts, max(0.0, now - clock.t0), total)[:200], end="",
+                print("\r" + status_line(parts, max(0.0, now - t0), total)[:200], end="",
                       file=sys.stderr, flush=True)
             if writer and now >= next_report:
                 next_report = now + opts.telemetry_every_s
                 for st in streamers:
                     w = st.stats.window(first_tick[st.name])
                     first_tick[st.name] = len(st.stats.starts)
-                    writer.write({"type": "telemetry", "robot": st.name, "t": round(now - clock.t0, 3),
+                    writer.write({"type": "telemetry", "robot": st.name, "t": round(now - t0, 3),
                                   **w, **st.bus.counters.as_dict()})
     except BaseException:
         control.request(HOLD, "interrupted")

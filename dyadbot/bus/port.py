@@ -4,7 +4,8 @@ Both SDKs ship the same PortHandler design: a non-blocking pyserial port polled 
 loop, a wall-clock timer, and a reply timeout that assumes the 16 ms FTDI latency timer.
 The subclass made here keeps the SDK's packet code untouched and changes only the waiting:
 
-- waits for reply bytes in `select` (no busy loop, the GIL is free for the other bus);
+- reads and writes the port's file descriptor directly (pyserial still opens and configures
+  it) and waits for reply bytes in `select`: no busy loop, the GIL is free for the other bus;
 - times with the monotonic clock;
 - reply timeout = wire time of the expected reply + `timeout_ms` (configurable);
 - `clearPort` empties the input buffer on both SDKs (scservo_sdk's version only flushes
@@ -13,12 +14,21 @@ The subclass made here keeps the SDK's packet code untouched and changes only th
 
 from __future__ import annotations
 
+import errno
 import os
 import select
 import time
 from pathlib import Path
 
 _CACHE: dict[type, type] = {}
+
+
+def _read_now(fd: int, length: int) -> bytes:
+    """What is waiting on a non-blocking fd, up to `length` bytes (b"" when nothing is)."""
+    try:
+        return os.read(fd, length)
+    except BlockingIOError:
+        return b""
 
 
 def tuned_port_class(base: type) -> type:
@@ -40,11 +50,26 @@ def tuned_port_class(base: type) -> type:
             self.ser.reset_input_buffer()
 
         def readPort(self, length):  # noqa: N802 - SDK API
-            if not self.ser.in_waiting:
-                remaining = self.packet_timeout - (self.getCurrentTime() - self.packet_start_time)
-                if remaining > 0:
-                    select.select([self.ser.fileno()], [], [], remaining / 1000.0)
-            return self.ser.read(length)
+            fd = self.ser.fileno()
+            data = _read_now(fd, length)
+            if data:
+                return data
+            remaining = self.packet_timeout - (self.getCurrentTime() - self.packet_start_time)
+            if remaining > 0 and select.select([fd], [], [], remaining / 1000.0)[0]:
+                data = _read_now(fd, length)
+                if not data:  # readable but empty: the other end hung up
+                    raise OSError(errno.EIO, "device disconnected")
+            return data
+
+        def writePort(self, packet):  # noqa: N802 - SDK API
+            data = bytes(packet)
+            fd, done = self.ser.fileno(), 0
+            while done < len(data):
+                try:
+                    done += os.write(fd, data[done:])
+                except BlockingIOError:
+                    select.select([], [fd], [], 0.01)
+            return done
 
     TunedPort.__name__ = f"Tuned{base.__name__}"
     _CACHE[base] = TunedPort

@@ -126,21 +126,12 @@ class RobotStreamer:
         self.bus.sync_write("acceleration_cap", {
             i: 0 if a * s.servo_cap_margin > t.acceleration_cap_max * t.acceleration_unit
             else t.acceleration_raw(a * s.servo_cap_margin) for i, a in zip(self.ids, self.jm.amax, strict=True)})
-        self._set_return_delay()
         self.bus.sync_write("goal_position", self.present_ticks)
         refused = [i for i in self.ids if not self.bus.write(i, "torque_enable", 1, attempts=3)[0]]
         if refused:
             self.torque_off()
             raise BusFault(f"{self.jm.labels(refused)} of {self.name} did not acknowledge torque on; "
                            "torque is off again — check those servos' power and cables")
-
-    def _set_return_delay(self) -> None:
-        want = int(round(self.rb.robot.bus.return_delay_us / self.bus.table.return_delay_unit_us))
-        for i in self.ids:
-            value, _ = self.bus.read(i, "return_delay", attempts=2)
-            torque, _ = self.bus.read(i, "torque_enable", attempts=2)
-            if value is not None and value != want and torque == 0:
-                self.bus.write_eeprom(i, "return_delay", want)
 
     def startup_duration(self, q_start: np.ndarray, first: np.ndarray) -> float:
         s = self.settings

@@ -1,0 +1,127 @@
+"""Bus streaming with both shipped robots at once, against emulators with 1 Mbps wire timing.
+
+Each robot's bus is served by `dyadbot emulate --robot NAME --wire-timing` in its own
+process (as a real bus is served by its own hardware); the streamers run here, one thread
+per bus, through the real vendor SDKs.
+
+1. Both buses at 100 Hz for 10 s: achieved rate, period jitter p50/p99 (target p99 ≤ 2 ms),
+   missed deadlines and the CPU use of this process.
+2. The wire-time limit of each bus, from the packet sizes of one tick for its number of
+   servos, and the highest rate each bus sustains while both stream together (swept as a
+   share of each bus's own limit; sustained = achieved ≥ 99 % of the target with ≤ 1 %
+   missed deadlines). Target: ≥ 80 % of the wire-time limit.
+
+    .venv/bin/python bench/bus.py [--seconds 10] [--sweep-seconds 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from dyadbot.bus.budget import tick_bytes, wire_limit_hz
+from dyadbot.bus.play import PlayOptions, play_trajectory
+from dyadbot.bus.streamer import StreamSettings
+from dyadbot.bus.vendor import vendor_for
+from dyadbot.robot import load_robot
+from dyadbot.trajectory import RobotTrack, Trajectory
+
+ROBOTS = ("desk-dxl", "desk-sts")
+
+
+def sine_trajectory(robots, seconds: float, fps: float = 100.0) -> Trajectory:
+    """Every joint swings around its rest pose at up to 40 % of its velocity cap."""
+    t = np.arange(int(seconds * fps) + 1) / fps
+    tracks = []
+    for robot in robots:
+        cols = []
+        for k, j in enumerate(robot.joints):
+            amp = 0.2 * (j.upper - j.lower)
+            w = min(2.0, 0.4 * j.max_velocity / amp)
+            mid = float(np.clip(j.rest, j.lower + amp, j.upper - amp))
+            cols.append(mid + amp * np.sin(w * t + k) * np.minimum(t / 0.5, 1.0))
+        tracks.append(RobotTrack(robot.name, robot.joint_names, np.column_stack(cols)))
+    return Trajectory(fps, tuple(tracks), "bench sine")
+
+
+def start_emulator(name: str) -> tuple[subprocess.Popen, str]:
+    proc = subprocess.Popen([sys.executable, "-m", "dyadbot.cli.main", "emulate", "--robot", name,
+                             "--wire-timing"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    path = proc.stdout.readline().strip()
+    if not path:
+        raise SystemExit(f"the emulator for {name} did not start")
+    return proc, path
+
+
+def play_both(robots, ports, rates: dict[str, float], seconds: float) -> tuple[dict, float, float]:
+    """Both robots in one run (shared start, each bus at its own rate); returns telemetry per
+    robot, wall seconds and CPU seconds of this process."""
+    opts = PlayOptions(settings=StreamSettings(min_move_s=0.3), rates=rates, status=False,
+                       handle_signals=False)
+    wall0, cpu0 = time.monotonic(), time.process_time()
+    rep = play_trajectory(sine_trajectory(robots, seconds), ports, robots, opts)
+    wall, cpu = time.monotonic() - wall0, time.process_time() - cpu0
+    return {n: {**r.telemetry, "fault": r.fault} for n, r in rep.robots.items()}, wall, cpu
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=10.0)
+    ap.add_argument("--sweep-seconds", type=float, default=3.0)
+    args = ap.parse_args()
+
+    robots = [load_robot(n) for n in ROBOTS]
+    procs, ports = [], {}
+    for r in robots:
+        proc, path = start_emulator(r.name)
+        procs.append(proc)
+        ports[r.name] = path
+    try:
+        print(f"bus streaming bench — {os.cpu_count()} CPU(s), emulators with 1 Mbps wire timing, "
+              "both buses at once\n")
+        res, wall, cpu = play_both(robots, ports, {r.name: 100.0 for r in robots}, args.seconds)
+        print(f"1) both buses at 100 Hz for {args.seconds:g} s (+ startup and ease-to-rest moves)")
+        for name, t in res.items():
+            print(f"   {name:9s} achieved {t['rate_hz']:7.2f} Hz  jitter p50 {t['jitter_p50_ms']:.3f} ms  "
+                  f"p99 {t['jitter_p99_ms']:.3f} ms  max {t['jitter_max_ms']:.2f} ms  missed {t['missed_deadlines']}  "
+                  f"retries {t['read_retries']}  fault {t['fault']}")
+        print(f"   CPU use of the streaming process: {100 * cpu / wall:.1f} % of one core "
+              f"({cpu:.2f} s CPU over {wall:.2f} s)\n")
+
+        limits = {}
+        for r in robots:
+            v = vendor_for(r.bus.protocol)
+            n = len(r.joints)
+            limits[r.name] = wire_limit_hz(v, n, r.bus.baudrate)
+            print(f"2) {r.name}: {n} servos, {tick_bytes(v, n):.1f} bytes per tick at {r.bus.baudrate} baud "
+                  f"→ wire-time limit {limits[r.name]:.0f} Hz")
+        best = {r.name: 0.0 for r in robots}
+        for share in (0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95):
+            rates = {n: share * lim for n, lim in limits.items()}
+            res, _, _ = play_both(robots, ports, rates, args.sweep_seconds)
+            cells = []
+            for name, t in res.items():
+                ok = (t["fault"] is None and t["rate_hz"] >= 0.99 * rates[name]
+                      and t["missed_deadlines"] <= 0.01 * t["ticks"])
+                if ok:
+                    best[name] = max(best[name], rates[name])
+                cells.append(f"{name} {rates[name]:5.0f} Hz → {t['rate_hz']:6.1f} Hz, missed "
+                             f"{t['missed_deadlines']:4d} {'ok' if ok else 'NOT sustained'}")
+            print(f"   {share:4.0%} of limit: " + " | ".join(cells))
+        print()
+        for name, lim in limits.items():
+            print(f"   {name:9s} highest sustained rate {best[name]:.0f} Hz = {100 * best[name] / lim:.0f} % "
+                  f"of its {lim:.0f} Hz wire-time limit (target ≥ 80 %)")
+    finally:
+        for proc in procs:
+            proc.terminate()
+            proc.wait(timeout=5)
+
+
+if __name__ == "__main__":
+    main()
