@@ -11,7 +11,6 @@ import io
 import json
 import math
 import multiprocessing
-import os
 import subprocess
 import zipfile
 from collections import Counter
@@ -171,7 +170,3 @@ def synth_corpus(spec: CorpusSpec, params: RuleParams | None = None, progress: b
     }
     _json(spec.out / "corpus.json", info)
     return info
-
-
-def cpu_count() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
