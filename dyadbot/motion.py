@@ -14,7 +14,6 @@ Stored as `.npz` (read with allow_pickle=False, written atomically).
 
 from __future__ import annotations
 
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -22,8 +21,8 @@ import numpy as np
 
 from dyadbot import smplx_layout as L
 from dyadbot.arrays import frozen, require_finite
-from dyadbot.atomic import atomic_output
 from dyadbot.errors import MotionFormatError
+from dyadbot.npz import read_npz, write_npz
 
 FORMAT_KEYS = ("fps", "poses", "expressions", "trans", "betas", "speaking", "names", "source")
 
@@ -134,15 +133,14 @@ class DyadMotion:
 
     # --- files ---------------------------------------------------------------------------
     def save(self, path: str | Path) -> None:
-        """Write the motion to `path` (.npz), atomically."""
-        with atomic_output(path) as tmp, open(tmp, "wb") as f:
-            np.savez_compressed(
-                f, fps=np.float64(self.fps), poses=self.poses.astype(np.float32),
-                expressions=self.expressions.astype(np.float32),
-                trans=self.trans.astype(np.float32), betas=self.betas.astype(np.float32),
-                speaking=self.speaking, names=np.array(self.names, dtype=str),
-                source=np.array(self.source, dtype=str),
-            )
+        """Write the motion to `path` (.npz), atomically; the same motion always gives the same bytes."""
+        write_npz(path, {
+            "fps": np.float64(self.fps), "poses": self.poses.astype(np.float32),
+            "expressions": self.expressions.astype(np.float32),
+            "trans": self.trans.astype(np.float32), "betas": self.betas.astype(np.float32),
+            "speaking": self.speaking, "names": np.array(self.names, dtype=str),
+            "source": np.array(self.source, dtype=str),
+        })
 
     @classmethod
     def load(cls, path: str | Path) -> DyadMotion:
@@ -157,25 +155,3 @@ class DyadMotion:
         return cls(float(data["fps"]), data["poses"], data["expressions"], data["trans"],
                    data["betas"], data["speaking"], tuple(data["names"].tolist()),
                    str(data["source"]) or str(path))
-
-
-def read_npz(path: str | Path, error: type[Exception]) -> dict[str, np.ndarray]:
-    """Load every array of an .npz without pickles, turning every failure into `error`."""
-    p = Path(path)
-    if not p.is_file():
-        raise error(f"{p}: file not found; check the path")
-    if p.stat().st_size == 0:
-        raise error(f"{p}: file is empty; re-export it")
-    try:
-        z = np.load(p, allow_pickle=False)
-        if not isinstance(z, np.lib.npyio.NpzFile):
-            raise error(f"{p}: holds a single array, not an .npz archive of named arrays")
-        with z:
-            return {k: z[k] for k in z.files}
-    except ValueError as e:
-        if "allow_pickle" in str(e) or "pickled" in str(e):
-            raise error(f"{p}: contains pickled Python objects, which dyadbot never loads; "
-                        "re-save the arrays as plain numbers or strings") from None
-        raise error(f"{p}: not a readable .npz file ({e}); re-export it") from None
-    except (OSError, EOFError, zipfile.BadZipFile, KeyError) as e:
-        raise error(f"{p}: not a readable .npz file ({type(e).__name__}: {e}); the file may be truncated") from None

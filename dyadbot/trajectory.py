@@ -23,7 +23,7 @@ import numpy as np
 from dyadbot.arrays import frozen, require_finite
 from dyadbot.atomic import atomic_output
 from dyadbot.errors import TrajectoryFormatError
-from dyadbot.motion import read_npz
+from dyadbot.npz import read_npz, write_npz
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,8 +121,7 @@ class Trajectory:
             arrays[f"positions_{i}"] = tr.positions
         if self.t is not None:
             arrays["t"] = self.t
-        with atomic_output(path) as tmp, open(tmp, "wb") as f:
-            np.savez_compressed(f, **arrays)
+        write_npz(path, arrays)
 
     @classmethod
     def load(cls, path: str | Path) -> Trajectory:

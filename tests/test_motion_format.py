@@ -78,13 +78,19 @@ def test_pickled_object_in_npz_is_not_loaded(tmp_path):
         DyadMotion.load(p)
 
 
+def test_save_is_reproducible(tmp_path):
+    make().save(tmp_path / "a.npz")
+    make().save(tmp_path / "b.npz")
+    assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
+
+
 def test_failed_save_leaves_no_file(tmp_path, monkeypatch):
     m = make()
 
     def boom(*a, **k):
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(np, "savez_compressed", boom)
+    monkeypatch.setattr(np.lib.format, "write_array", boom)
     with pytest.raises(RuntimeError):
         m.save(tmp_path / "out.npz")
     assert list(tmp_path.iterdir()) == []

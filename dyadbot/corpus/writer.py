@@ -7,17 +7,13 @@ arguments, the .npz archives carry a fixed timestamp, and corpus.json holds no w
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import multiprocessing
 import subprocess
-import zipfile
 from collections import Counter
 from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
 
 from dyadbot.atomic import atomic_output
 from dyadbot.corpus.clip import FPS, Clip, RuleParams, build_clip
@@ -29,7 +25,6 @@ from dyadbot.errors import InputError
 FORMAT = "dyadbot-corpus"
 VERSION = 1
 CLIP_FILES = ("motion.npz", "audio.wav", "words.json", "events.csv")
-_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 
 @dataclass(frozen=True)
@@ -77,25 +72,6 @@ def prepare_output(out: Path) -> None:
         raise InputError(f"-o {out}: cannot write there ({e.strerror or e}); choose a writable folder") from None
 
 
-def save_motion_npz(clip: Clip, path: Path) -> None:
-    """The DyadMotion .npz of `DyadMotion.save`, with fixed zip timestamps (reproducible bytes)."""
-    m = clip.motion
-    arrays = {
-        "fps": np.float64(m.fps), "poses": m.poses.astype(np.float32),
-        "expressions": m.expressions.astype(np.float32), "trans": m.trans.astype(np.float32),
-        "betas": m.betas.astype(np.float32), "speaking": m.speaking,
-        "names": np.array(m.names, dtype=str), "source": np.array(m.source, dtype=str),
-    }
-    with atomic_output(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
-        for key, arr in arrays.items():
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.asanyarray(arr), allow_pickle=False)
-            info = zipfile.ZipInfo(f"{key}.npy", date_time=_ZIP_TIME)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, buf.getvalue())
-
-
 def save_audio(clip: Clip, path: Path) -> None:
     import soundfile as sf
 
@@ -114,7 +90,7 @@ def write_clip(clip: Clip, folder: Path) -> None:
     save_audio(clip, folder / "audio.wav")
     _json(folder / "words.json", {"names": list(clip.motion.names), "words": [list(w) for w in clip.words]})
     write_events(folder / "events.csv", clip.events)
-    save_motion_npz(clip, folder / "motion.npz")
+    clip.motion.save(folder / "motion.npz")
 
 
 def _clip_job(args: tuple[Path, int, int, float, list[Identity], RuleParams]) -> dict:

@@ -22,7 +22,8 @@ from dyadbot.errors import MotionFormatError
 from dyadbot.importers import amass, beat2, show, talkshow
 from dyadbot.importers.common import ImportNote, choose_fps, require_file
 from dyadbot.importers.hands import HandBasis
-from dyadbot.motion import FORMAT_KEYS, DyadMotion, read_npz
+from dyadbot.motion import FORMAT_KEYS, DyadMotion
+from dyadbot.npz import read_npz
 
 __all__ = ["ACCEPTED", "HandBasis", "ImportNote", "detect_npz", "load_motion"]
 

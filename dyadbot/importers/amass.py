@@ -16,7 +16,8 @@ from dyadbot import smplx_layout as L
 from dyadbot.errors import MotionFormatError
 from dyadbot.importers import common as c
 from dyadbot.importers import world
-from dyadbot.motion import DyadMotion, read_npz
+from dyadbot.motion import DyadMotion
+from dyadbot.npz import read_npz
 
 FPS_KEYS = ("mocap_framerate", "mocap_frame_rate")
 _SMPLH_COLUMNS = L.pose_columns(L.SMPLH_TO_SMPLX)

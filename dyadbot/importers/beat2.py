@@ -13,7 +13,8 @@ import numpy as np
 from dyadbot import smplx_layout as L
 from dyadbot.errors import MotionFormatError
 from dyadbot.importers import common as c
-from dyadbot.motion import DyadMotion, read_npz
+from dyadbot.motion import DyadMotion
+from dyadbot.npz import read_npz
 
 KEYS = ("poses", "expressions", "trans", "betas", "mocap_frame_rate")
 
