@@ -30,6 +30,13 @@ def _need(*modules: str) -> None:
 def _config(args):
     from dyadbot.training.config import load_config, with_override
 
+    if getattr(args, "threads", None) is not None:
+        if args.threads < 1:
+            raise InputError(f"--threads must be >= 1, got {args.threads}")
+        import torch
+
+        torch.set_num_threads(args.threads)
+
     cfg = load_config(args.config, args.set or [])
     if args.steps is not None:
         if args.steps < 1:
@@ -169,6 +176,8 @@ def _common(p: argparse.ArgumentParser, model_key: str) -> None:
                    help="override a config value, e.g. --set vq.optim.lr=5e-4 (repeatable)")
     p.add_argument("--device", default="auto", help="auto (GPU if any), cpu, cuda or cuda:N")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice; "
+                   "1 is fastest on a busy machine)")
     p.set_defaults(model_key=model_key)
 
 

@@ -66,7 +66,7 @@ class VQConfig:
     vel_weight: float = 1.0  # weight of the velocity L1 term
     seq_len: int = 64  # frames per training window
     hop: int = 8  # frames between training windows
-    optim: OptimConfig = field(default_factory=lambda: OptimConfig(steps=1200, lr=1e-3))
+    optim: OptimConfig = field(default_factory=lambda: OptimConfig(steps=2000, lr=1e-3))
 
     def check(self) -> None:
         _require(self.window >= 2 and self.window & (self.window - 1) == 0,
@@ -96,7 +96,7 @@ class FaceConfig:
     vel_weight: float = 1.0
     seq_len: int = 64
     hop: int = 8
-    optim: OptimConfig = field(default_factory=lambda: OptimConfig(steps=1200, lr=1e-3))
+    optim: OptimConfig = field(default_factory=lambda: OptimConfig(steps=2000, lr=1e-3))
 
     def check(self) -> None:
         _features(self.features, "face.features")
