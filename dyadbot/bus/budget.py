@@ -10,7 +10,7 @@ from __future__ import annotations
 from dyadbot.bus.vendor import Vendor
 
 
-def tick_bytes(vendor: Vendor, n_servos: int, health_every: int = 5) -> float:
+def tick_bytes(vendor: Vendor, n_servos: int, health_every: int = 2) -> float:
     p, t = vendor.packets, vendor.table
     goal, present = t["goal_position"].size, t["present_position"].size
     health = t[vendor.health_register].size
@@ -20,7 +20,7 @@ def tick_bytes(vendor: Vendor, n_servos: int, health_every: int = 5) -> float:
     return per_tick
 
 
-def wire_limit_hz(vendor: Vendor, n_servos: int, baudrate: int, health_every: int = 5,
+def wire_limit_hz(vendor: Vendor, n_servos: int, baudrate: int, health_every: int = 2,
                   return_delay_us: float = 0.0) -> float:
     """The highest tick rate the wire itself allows (no host or USB latency)."""
     replies = n_servos + (1.0 / health_every if health_every else 0.0)

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 class DeadlineClock:
     t0: float
     dt: float
-    max_lag: float = 2.0  # periods
+    max_lag: float | None = 2.0  # periods; None = never skip (run late ticks back to back)
 
     @classmethod
     def starting_in(cls, delay: float, dt: float) -> DeadlineClock:
@@ -33,7 +33,7 @@ class DeadlineClock:
         if now < due:
             time.sleep(due - now)
             now = time.monotonic()
-        elif now - due > self.max_lag * self.dt:
+        elif self.max_lag is not None and now - due > self.max_lag * self.dt:
             k = int((now - self.t0) / self.dt)
         return k, now
 

@@ -59,7 +59,7 @@ class ServoBus:
             raise BusError(f"baud rate {self.baudrate} is not supported by the {self.table.family} SDK; "
                            f"use one of {', '.join(str(b) for b in sorted(self.table.baud_codes.values()))}")
         try:
-            self.port.openPort()
+            self.port.setBaudRate(self.baudrate)  # opens the port at this rate (openPort() would use 1 Mbps)
         except (OSError, serial.SerialException) as e:
             hint = ("add your user to the 'dialout' group (then log in again)"
                     if "ermission" in str(e) else "is another program using it?")

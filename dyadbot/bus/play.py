@@ -162,7 +162,8 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
 def _run_threads(streamers: list[RobotStreamer], plans: dict[str, Plan], starts: dict[str, np.ndarray],
                  control: StopControl, opts: PlayOptions) -> None:
     t0 = time.monotonic() + 0.02  # one start time for every bus
-    clocks = {st.name: DeadlineClock(t0, st.settings.dt) for st in streamers}
+    clocks = {st.name: DeadlineClock(t0, st.settings.dt, 2.0 if st.settings.skip_missed else None)
+              for st in streamers}
     threads = [threading.Thread(target=st.run, args=(clocks[st.name], plans[st.name],
                                                      st.limiter_clamp(starts[st.name])),
                                 name=f"stream {st.name}", daemon=True) for st in streamers]

@@ -31,12 +31,13 @@ class StreamSettings:
     move_fraction: float = 0.5  # startup and ease-to-rest moves use this share of the caps
     min_move_s: float = 0.5  # shortest startup / ease-to-rest move
     fault_after_s: float = 0.15  # no valid read for this long = persistent fault
-    health_every: int = 5  # ticks between round-robin health reads (0 = off)
+    health_every: int = 2  # ticks between round-robin health reads (0 = off)
     servo_cap_margin: float = 1.25  # servo-side velocity/acceleration caps, × robot.toml caps
     settle_s: float = 0.5  # wait at most this long for the rest pose before torque off
     settle_tol: float = 0.03  # rad
     max_step: float | None = None  # rad per tick; default max_velocity / rate
     keep_commands: bool = False  # keep every commanded position in the result (tests)
+    skip_missed: bool = True  # a loop that falls behind skips ticks; False runs every tick, late
 
     @property
     def dt(self) -> float:

@@ -25,11 +25,12 @@ class TickStats:
 
     def window(self, first: int = 0) -> dict:
         """Figures over ticks `first`.. (0 = the whole run)."""
-        starts = np.frombuffer(self.starts, dtype=np.float64)[first:] if len(self.starts) else np.zeros(0)
+        # copies (slices) only: the control thread keeps appending while another thread reads
+        starts = np.array(self.starts[first:], dtype=np.float64)
         periods = np.diff(starts)
         jitter = np.abs(periods - self.dt) * 1e3
         span = starts[-1] - starts[0] if len(starts) > 1 else 0.0
-        errors = np.frombuffer(self.errors, dtype=np.float64) if len(self.errors) else np.zeros(0)
+        errors = np.array(self.errors[:], dtype=np.float64)
         return {
             "ticks": int(len(starts)),
             "rate_hz": round((len(starts) - 1) / span, 3) if span > 0 else 0.0,
