@@ -19,7 +19,7 @@ from dyadbot.training.export_transformer import (  # noqa: E402
 )
 from dyadbot.training.transformer import N_STREAMS, VARIANTS, ChainConfig, ChainGenerator  # noqa: E402
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)
 TOL = 1e-4
 COND = ConditionConfig(feature_dim=10, n_mels=6, lookahead_frames=2, audio_width=16,
                        audio_dilations=(1, 2), style_width=8, style_dim=8, style_window_steps=3,
@@ -158,3 +158,32 @@ def test_int8_dynamic_quantisation_runs(exported, tmp_path):
     assert got.shape == ref.shape and np.all(np.isfinite(got))
     err = np.abs(got - ref).max() / np.abs(ref).max()
     assert err < 0.2, err
+
+
+def test_clips_to_tokens_to_training_to_model_dir(tmp_path):
+    """Toy dyadic clips → five (briefly trained) VQ-VAEs → tokens → transformer → export."""
+    from dyadbot.training.config import load_config
+    from dyadbot.training.export import export_model_dir
+    from dyadbot.training.loop import LoopSettings, train
+    from dyadbot.training.parts import TOKEN_ORDER
+    from dyadbot.training.toy import toy_clips
+    from dyadbot.training.train_transformer import load_transformer, run
+    from dyadbot.training.train_vqvae import vqvae_task
+
+    clips = toy_clips(3, 6.0, seed=5, audio=True)
+    cfg = load_config("tiny", ["vq.optim.steps=3", "transformer.optim.steps=6", "log_every=3",
+                               "val_every=6", "ckpt_every=6"])
+    settings = LoopSettings.of(cfg, progress=False)
+    runs = {s: train(vqvae_task(cfg, clips, s), tmp_path / s, settings).run_dir
+            for s in TOKEN_ORDER}
+    result = run(cfg, clips, tmp_path / "transformer", settings, vq_paths=runs)
+    assert result.step == 6 and "val_loss" in result.val
+    model, c = load_transformer(tmp_path / "transformer")
+    assert model.cfg.block_steps == cfg.transformer.block_size // 5
+    assert c.meta["data"]["train_pairings"] >= 1
+    manifest = export_model_dir([*runs.values(), tmp_path / "transformer"], tmp_path / "model")
+    t = manifest.transformer
+    assert t["stages"][0]["graph"] == "transformer_step"
+    for name in ("style_encoder", "audio_encoder", "transformer_step"):
+        assert manifest.graphs[name]["parity_max_abs"] <= TOL
+        assert (tmp_path / "model" / manifest.graphs[name]["file"]).is_file()

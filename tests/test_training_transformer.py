@@ -21,7 +21,7 @@ from dyadbot.training.transformer import (  # noqa: E402
     layouts_for,
 )
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)
 T_STEPS = 4
 COND = ConditionConfig(feature_dim=6, n_mels=4, lookahead_frames=2, audio_width=16,
                        audio_dilations=(1, 2), style_width=8, style_dim=8, style_window_steps=3,

@@ -17,6 +17,7 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -145,3 +146,80 @@ def manifest_entry(model: ChainGenerator) -> dict:
         "stages": [{"graph": step_file(model, i), "layout": net.layout.to_dict()}
                    for i, net in enumerate(model.stages)],
     }
+
+
+# --- `dyadbot export` ---------------------------------------------------------------------
+
+def _parity_inputs(model: ChainGenerator, seed: int = 0) -> dict[str, dict[str, np.ndarray]]:
+    """Random inputs per graph (a past of 6 positions for the steps)."""
+    rng = np.random.default_rng(seed)
+    c, cond = model.cfg, model.cfg.condition
+    frames = 6 * cond.window
+    style = rng.normal(size=(2, 6, cond.style_dim)).astype(np.float32)
+    out = {"style_encoder": {"mel": rng.normal(size=(2, frames, cond.n_mels)).astype(np.float32)},
+           "audio_encoder": {
+               "features": rng.normal(size=(2, frames, cond.feature_dim)).astype(np.float32),
+               "style": style, "speaker_id": np.array([0, cond.n_identities], np.int64),
+               "listener_id": np.array([cond.n_identities, 0], np.int64)}}
+    for i in range(len(model.stages)):
+        past = rng.normal(size=(2, c.n_layers, 2, c.n_heads, 6, c.head_dim)).astype(np.float32)
+        out[Path(step_file(model, i)).stem] = {
+            "tokens": rng.integers(0, c.vocab_size + 1, size=(2, 3)).astype(np.int64),
+            "position": np.array(6, np.int64),
+            "cond": rng.normal(size=(2, 3, c.d_model)).astype(np.float32),
+            "past_keys": past[0], "past_values": past[1]}
+    return out
+
+
+def export(ckpt, out_dir: Path):
+    """The exporter `dyadbot export` calls for a transformer checkpoint → `export.ExportPart`."""
+    from dyadbot.training.export import PARITY_TOL, ExportPart, GraphInfo, max_abs_diff
+    from dyadbot.training.train_transformer import load_transformer
+
+    model, _ = load_transformer(ckpt.path)
+    files = export_generator(model, Path(out_dir))
+    c, cond = model.cfg, model.cfg.condition
+    frames = f"frames a multiple of {cond.window}"
+    cache = f"(n_layers={c.n_layers}, batch, n_heads={c.n_heads}, past, {c.head_dim}) float32"
+    infos = [
+        GraphInfo("style_encoder", files.style.name,
+                  {"mel": f"(batch, frames, {cond.n_mels}) float32: normalised mel, {frames}"},
+                  {"style": f"(batch, frames/{cond.window}, {cond.style_dim}) float32"}),
+        GraphInfo("audio_encoder", files.audio.name,
+                  {"features": f"(batch, frames, {cond.feature_dim}) float32: normalised "
+                               f"{'+'.join(ckpt.meta.get('features', []))}, {frames}",
+                   "style": f"(batch, frames/{cond.window} or 1, {cond.style_dim}) float32",
+                   "speaker_id": "(batch,) int64: 0 = unknown",
+                   "listener_id": "(batch,) int64: 0 = unknown"},
+                  {"cond": f"(batch, frames/{cond.window}, {c.d_model}) float32"})]
+    for p in files.steps:
+        infos.append(GraphInfo(
+            p.stem, p.name,
+            {"tokens": f"(batch, n) int64 in 0..{c.vocab_size} ({c.bos_id} = BOS)",
+             "position": "() int64: position of the first token = past length",
+             "cond": f"(batch, n, {c.d_model}) float32: conditioning of each token's step",
+             "past_keys": cache, "past_values": cache},
+            {"logits": f"(batch, n, {c.vocab_size}) float32: stream s = its offset slice",
+             "present_keys": cache.replace("past", "past+n"),
+             "present_values": cache.replace("past", "past+n")}))
+    modules = {"style_encoder": model.style_encoder, "audio_encoder": model.conditioner,
+               **{Path(step_file(model, i)).stem: _Step(net)
+                  for i, net in enumerate(model.stages)}}
+    inputs = _parity_inputs(model)
+
+    def check(folder: Path) -> dict[str, float]:
+        return {g.name: max_abs_diff(Path(folder) / g.file, modules[g.name], inputs[g.name])
+                for g in infos}
+
+    for name, err in check(Path(out_dir)).items():
+        if not err <= PARITY_TOL:
+            raise RuntimeError(f"{name}: onnxruntime differs from torch by {err:g} (limit "
+                               f"{PARITY_TOL:g}); this is a bug in the export")
+        next(g for g in infos if g.name == name).parity_max_abs = err
+    section = {"transformer": {**manifest_entry(model),
+                               "graphs": {"style": "style_encoder", "audio": "audio_encoder"},
+                               "features": ckpt.meta.get("features"),
+                               "identities": ckpt.meta.get("identities")}}
+    for st in section["transformer"]["stages"]:
+        st["graph"] = Path(st["graph"]).stem
+    return ExportPart("transformer", infos, section, ckpt.meta, ckpt.metrics or {}, [check])

@@ -206,7 +206,7 @@ def load_vqs(paths: Mapping[str, str | Path], device: str = "cpu") -> dict[str, 
 
 
 def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[str, str | Path],
-                     data_note: str = "") -> TrainTask:
+                     data_note: str = "", feature_config=None) -> TrainTask:
     """The TrainTask of the chain transformer on `clips`, tokenised by the given VQ-VAEs."""
     from dyadbot.training.train_face import content_columns, fit_feature_stats
 
@@ -231,8 +231,12 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
         raise InputError(f"no speaker windows of {mcfg.block_steps} steps in two-person "
                          "training clips; the transformer needs dyadic clips with audio")
     val_data = tokenize(clips, split.val, vqs, *args)
+    from dyadbot.audio import FeatureConfig
+
     meta = {"config": cfg.to_dict(), "features": list(cfg.transformer.features),
-            "feature_stats": stats.to_dict(), "identities": list(ids.names),
+            "feature_stats": stats.to_dict(),
+            "feature_config": (feature_config or FeatureConfig()).to_dict(),
+            "identities": list(ids.names),
             "vq": {s: str(p) for s, p in vq_paths.items()},
             "data": {"source": data_note, "clips": len(clips), "train_pairings": len(train_data),
                      "val_pairings": len(val_data), "val_clips": list(split.val_clips)}}
@@ -241,12 +245,13 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
 
 def run(cfg: TrainConfig, clips: Sequence[Clip], run_dir: Path, settings: LoopSettings,
         resume: bool = False, data_note: str = "",
-        vq_paths: Mapping[str, str | Path] | None = None) -> TrainResult:
+        vq_paths: Mapping[str, str | Path] | None = None, feature_config=None) -> TrainResult:
     """Train the chain transformer (the `dyadbot train transformer` command's work)."""
     if not vq_paths:
         raise InputError("train transformer needs the five VQ-VAE runs (--vq STREAM=RUN_DIR "
                          f"for {', '.join(TOKEN_ORDER)})")
-    return train(transformer_task(cfg, clips, vq_paths, data_note), run_dir, settings, resume)
+    task = transformer_task(cfg, clips, vq_paths, data_note, feature_config)
+    return train(task, run_dir, settings, resume)
 
 
 def load_transformer(path: str | Path, device: str = "cpu") -> tuple[ChainGenerator, ck.Checkpoint]:
