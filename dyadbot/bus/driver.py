@@ -9,6 +9,8 @@ raised: one bad packet never kills a control loop.
 from __future__ import annotations
 
 import os
+import select
+import termios
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass
 
@@ -77,7 +79,7 @@ class ServoBus:
         try:
             if self.port.is_open:
                 self.port.closePort()
-        except (OSError, serial.SerialException):
+        except (OSError, serial.SerialException, termios.error):
             pass
 
     def set_baudrate(self, baudrate: int) -> bool:
@@ -102,12 +104,29 @@ class ServoBus:
     def _call(self, fn, *args):
         try:
             return fn(*args)
-        except (OSError, serial.SerialException) as e:
+        except (OSError, serial.SerialException, termios.error) as e:
             raise BusLost(f"lost the serial port {self.path} ({e}); is the USB adapter unplugged?") from None
         except (IndexError, TypeError, ValueError):
             return None  # the SDK choked on a mangled reply: count it as corrupt
         finally:
             self.port.is_using = False
+
+    def drain(self, quiet_s: float | None = None) -> int:
+        """After a failed transaction, let the line fall quiet (the other servos of a sync
+        read may still be answering) and discard what arrives; returns the bytes dropped."""
+        quiet = min(self.port.timeout_ms / 1000.0, 0.0005) if quiet_s is None else quiet_s
+        fd, dropped = self.port.ser.fileno(), 0
+        try:
+            while select.select([fd], [], [], quiet)[0]:
+                chunk = os.read(fd, 4096)
+                if not chunk:
+                    break
+                dropped += len(chunk)
+        except BlockingIOError:
+            pass
+        except (OSError, ValueError, termios.error) as e:
+            raise BusLost(f"lost the serial port {self.path} ({e}); is the USB adapter unplugged?") from None
+        return dropped
 
     def _count(self, result) -> bool:
         self.counters.transactions += 1
@@ -154,12 +173,14 @@ class ServoBus:
             out = self._call(self.ph.readTxRx, self.port, servo_id, reg.address, reg.size)
             if out is None:
                 self.counters.corrupt += 1
+                self.drain()
                 continue
             data, result, error = out
             if self._count(result):
                 if len(data) >= reg.size:
                     return reg.from_bytes(data), int(error)
                 self.counters.corrupt += 1
+            self.drain()
         self.counters.failed += 1
         return None, 0
 
@@ -214,8 +235,10 @@ class ServoBus:
         if result is None:
             self.counters.transactions += 1
             self.counters.corrupt += 1
+            self.drain()
             return None
         if not self._count(result):
+            self.drain()
             return None
         out: dict[int, int] = {}
         for servo_id in key[1]:

@@ -50,6 +50,8 @@ def tuned_port_class(base: type) -> type:
             self.ser.reset_input_buffer()
 
         def readPort(self, length):  # noqa: N802 - SDK API
+            if length <= 0:  # the SDK asks for a negative count after some mangled headers
+                return b""
             fd = self.ser.fileno()
             data = _read_now(fd, length)
             if data:

@@ -96,6 +96,9 @@ class RobotStreamer:
         self.total_s = 0.0
         self._lost = False
         self._last_cmd: list[float] | None = None
+        p, t = self.bus.vendor.packets, self.bus.table
+        wire_bytes = p.sync_read_request(len(self.ids)) + len(self.ids) * p.status(t["present_position"].size)
+        self._read_time = wire_bytes * self.bus.byte_time + 0.001  # a good sync read, with margin
 
     # --- before the run ------------------------------------------------------------------------
     def read_start_pose(self) -> np.ndarray:
@@ -250,7 +253,6 @@ class RobotStreamer:
         budget_end = clock.deadline(k + 1)
         attempt = 0
         while True:
-            t0 = time.monotonic()
             r = bus.sync_read("present_position", self.ids)
             if r is not None:
                 self.present_ticks = r
@@ -258,9 +260,9 @@ class RobotStreamer:
                     err = np.abs(self.jm.to_radians(r) - np.asarray(self._last_cmd))
                     self.stats.errors.append(float(err.max()))
                 return True
-            spent = time.monotonic() - t0
             attempt += 1
-            if attempt > bus.retries or time.monotonic() + spent > budget_end:
+            # retry when a good read would still end before the next tick is due
+            if attempt > bus.retries or time.monotonic() + self._read_time > budget_end:
                 self.stats.reads_failed += 1
                 return False
             self.stats.read_retries += 1
@@ -317,6 +319,9 @@ class RobotStreamer:
             except BusLost as e:
                 self._lost = True
                 self._fault(str(e))
+            except Exception as e:  # never leave the thread without a verdict
+                res.error = res.error or e
+                self._fault(f"torque off failed on {self.name}: {e!r}")
         if self._lost:
             res.unanswered = list(self.ids)
             if res.fault and "torque" not in res.fault:

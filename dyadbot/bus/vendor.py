@@ -48,16 +48,17 @@ class Vendor:
     eeprom_lock_register: str | None  # written 0 before and 1 after an EEPROM write
 
     def describe_alarm(self, error_byte: int, health_value: int | None) -> str | None:
-        """A readable alarm from a status error byte and the health register, or None."""
-        flags = health_value if health_value else 0
-        if not self.alert_bit:  # Feetech: the error byte itself carries the alarm bits
-            flags |= error_byte
+        """A readable alarm, or None. Only the status error byte can raise one (servos flag
+        every reply while an alarm stands), so a stray reply of a healthy servo never does;
+        the health register only adds which alarm it is."""
+        if self.alert_bit:  # Dynamixel: ALERT bit, details in Hardware Error Status
+            if not error_byte & self.alert_bit:
+                return None
+            flags = health_value or 0
+        else:  # Feetech: the error byte carries the alarm bits themselves
+            flags = error_byte
         names = [name for bit, name in self.error_bits.items() if flags & bit]
-        if names:
-            return ", ".join(names)
-        if self.alert_bit and error_byte & self.alert_bit:
-            return "hardware alarm"
-        return None
+        return ", ".join(names) if names else ("hardware alarm" if self.alert_bit else None)
 
 
 def vendor_for(protocol: str) -> Vendor:
