@@ -83,8 +83,8 @@ def test_a_servo_that_vanishes_stops_both_robots_within_half_a_second():
         assert not res.completed and res.stop_mode == "hold"
         assert res.stop_time - t_fault <= 0.5, f"{name} took {res.stop_time - t_fault:.3f} s to stop"
         assert not any(torque_states(emus[name]).values()), name
-        assert_goals_safe(goal_ticks(emus[name], next(r for r in robots() if r.name == name)), 
-                          next(r for r in robots() if r.name == name), 100.0)
+        robot = next(r for r in robots() if r.name == name)
+        assert_goals_safe(goal_ticks(emus[name], robot), robot, 100.0)
     assert report.robots["desk-dxl"].unanswered == [3]
 
 
