@@ -150,13 +150,45 @@ def test_cli_without_torch_says_what_to_install(monkeypatch, tmp_path, capsys):
     assert rc == 2 and "pip install 'dyadbot[train]'" in err and err.count("\n") == 1
 
 
-def test_unreadable_clips_are_skipped_with_a_note(corpus, tmp_path):
-    from dyadbot.training.sources import find_sources, load_clips
+def _break_clips(corpus, root):
+    """A copy of `corpus` plus one clip each that is missing a file, silent, mono, too short
+    or unreadable."""
+    import soundfile as sf
 
-    shutil.copytree(corpus, tmp_path / "c")
-    (tmp_path / "c" / "clip000" / "motion.npz").write_bytes(b"junk")
-    with pytest.warns(UserWarning) as notes:
-        clips = load_clips(find_sources(tmp_path / "c"))
-    assert len(clips) == 2
-    assert any("skipping clip clip000" in str(n.message) for n in notes)
-    assert any("1 of 3 clip(s) skipped" in str(n.message) for n in notes)
+    shutil.copytree(corpus, root)
+    good = root / "clip000"
+    for name in ("x_missing", "x_silent", "x_mono", "x_short", "x_junk"):
+        shutil.copytree(good, root / name)
+    y, sr = sf.read(good / "audio.wav")
+    (root / "x_missing" / "audio.wav").unlink()
+    sf.write(root / "x_silent" / "audio.wav", np.zeros_like(y), sr)
+    sf.write(root / "x_mono" / "audio.wav", y[:, 0], sr)
+    sf.write(root / "x_short" / "audio.wav", y[: len(y) - sr], sr)
+    (root / "x_junk" / "motion.npz").write_bytes(b"junk")
+    return {"x_missing": "missing audio.wav", "x_silent": "silent", "x_mono": "mono",
+            "x_short": "differ by", "x_junk": "motion.npz"}
+
+
+@pytest.mark.parametrize("model", ["vqvae", "face"])
+def test_cli_skips_each_bad_clip_with_one_note_and_a_count(model, corpus, tmp_path, capsys):
+    reasons = _break_clips(corpus, tmp_path / "c")
+    extra = ["--stream", "speaker_body"] if model == "vqvae" else []
+    rc = main(["train", model, *extra, "--config", "tiny", "--data", str(tmp_path / "c"),
+               "-o", str(tmp_path / "run"), "--steps", "2", "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    notes = [line for line in err.splitlines() if line.startswith("note: ")]
+    for name, why in reasons.items():
+        assert sum(name in n and why in n for n in notes) == 1, (name, notes)
+    assert sum("skipped 5 of 8 clip(s); used 3" in n for n in notes) == 1, notes
+    assert len(notes) == 6 and "Traceback" not in err
+    assert ck.load(tmp_path / "run").meta["data"]["clips"] == 3
+
+
+def test_no_usable_clip_is_one_line_exit_2(tmp_path, capsys):
+    (tmp_path / "c" / "empty").mkdir(parents=True)
+    rc = main(["train", "face", "--config", "tiny", "--data", str(tmp_path / "c"),
+               "-o", str(tmp_path / "run")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.splitlines()[-1].startswith("error: ") and "none of the 1" in err
+    assert not (tmp_path / "run").exists()

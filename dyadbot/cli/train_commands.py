@@ -45,11 +45,23 @@ def _config(args):
     return cfg
 
 
-def _clips(args, audio: bool):
-    from dyadbot.training.sources import find_sources, load_clips
+def _features(cfg):
+    """The FeatureConfig every audio model of a run computes its inputs with."""
+    from dyadbot.audio import FeatureConfig
+
+    return FeatureConfig(fps=cfg.fps)
+
+
+def _clips(args, audio: bool, feature_config=None):
+    """The usable clips of --data; bad clips are one note each (rank 0 only) and a count."""
+    import os
+
+    from dyadbot.training.sources import read_clips
 
     cache = Path(args.feature_cache) if getattr(args, "feature_cache", None) else None
-    return load_clips(find_sources(args.data), audio=audio, cache_dir=cache)
+    main = int(os.environ.get("RANK", "0")) == 0  # under torchrun every rank loads the data
+    return read_clips(args.data, audio=audio, feature_config=feature_config, cache_dir=cache,
+                      notes=main)
 
 
 def cmd_train_vqvae(args) -> int:
@@ -81,11 +93,12 @@ def cmd_train_face(args) -> int:
     from dyadbot.training.loop import LoopSettings
 
     cfg = _config(args)
-    clips = _clips(args, audio=True)
+    fcfg = _features(cfg)
+    clips = _clips(args, audio=True, feature_config=fcfg)
     env = ddp.setup(args.device)
     try:
         settings = LoopSettings.of(cfg, not args.no_progress, args.device)
-        result = train(train_face.face_task(cfg, clips, str(args.data)), Path(args.output),
+        result = train(train_face.face_task(cfg, clips, str(args.data), fcfg), Path(args.output),
                        settings, args.resume, env)
         if env.is_main:
             _report("face", result)
@@ -96,20 +109,21 @@ def cmd_train_face(args) -> int:
 
 def cmd_train_transformer(args) -> int:
     _need("torch")
-    if importlib.util.find_spec("dyadbot.training.train_transformer") is None:
-        raise InputError("`dyadbot train transformer` is not available yet in this build; "
-                         "train the VQ-VAEs and the face regressor meanwhile")
     from dyadbot.training import ddp, train_transformer
     from dyadbot.training.loop import LoopSettings
 
     cfg = _config(args)
+    if not args.vq:
+        raise InputError("train transformer needs the trained VQ-VAEs: --vq RUN_DIR (the folder "
+                         "`train vqvae --stream all -o RUN_DIR` wrote) or --vq STREAM=RUN ...")
     vq_paths = _vq_paths(args.vq)
-    clips = _clips(args, audio=True)
+    fcfg = _features(cfg)
+    clips = _clips(args, audio=True, feature_config=fcfg)
     env = ddp.setup(args.device)
     try:
         settings = LoopSettings.of(cfg, not args.no_progress, args.device)
-        result = train_transformer.run(cfg, clips, Path(args.output), settings, args.resume,
-                                       str(args.data), vq_paths)
+        task = train_transformer.transformer_task(cfg, clips, vq_paths, str(args.data), fcfg)
+        result = train(task, Path(args.output), settings, args.resume, env)
         if env.is_main:
             _report("transformer", result)
     finally:
@@ -207,8 +221,10 @@ def register(sub) -> None:
                    help="trained VQ-VAEs: STREAM=RUN items, run folders or checkpoints, or the "
                         "folder `train vqvae --stream all` wrote")
     p = command(sub, "export", "export trained checkpoints to an ONNX model folder",
-                "dyadbot export runs/vq/* runs/face runs/transformer -o model", cmd_export)
-    p.add_argument("checkpoints", nargs="+", help="checkpoint files or training run folders")
+                "dyadbot export runs/vq runs/face runs/transformer -o model", cmd_export)
+    p.add_argument("checkpoints", nargs="+",
+                   help="checkpoint files, training run folders, or a folder of run folders "
+                        "(what `train vqvae --stream all` writes)")
     p.add_argument("-o", "--output", required=True, help="model folder to write")
     p.add_argument("--int8", action="store_true", help="int8 dynamic quantisation of the weights")
 

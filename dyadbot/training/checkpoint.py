@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import random
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -87,6 +88,16 @@ def all_checkpoints(run_dir: Path) -> list[Path]:
 def latest(run_dir: Path) -> Path | None:
     found = all_checkpoints(run_dir)
     return found[-1] if found else None
+
+
+def expand_runs(paths: Sequence[str | Path]) -> list[Path]:
+    """Paths with every folder of run folders (e.g. `train vqvae --stream all -o DIR`) opened."""
+    out: list[Path] = []
+    for item in map(Path, paths):
+        subs = sorted(p for p in item.iterdir() if p.is_dir() and latest(p) is not None) \
+            if item.is_dir() and latest(item) is None else []
+        out += subs or [item]
+    return out
 
 
 def resolve(path: str | Path) -> Path:

@@ -1,5 +1,8 @@
 """Training windows from clips: roles, train/validation split, normalisation, torch datasets.
 
+Audio features are normalised with one `FeatureStats` fitted on the training segments
+(`fit_feature_stats`); a model picks its input columns with `content_columns`.
+
 Roles: a window of one person's motion is a *speaker* window when that person speaks in at
 least half of its frames, otherwise a *listener* window. Split: clips are held out whole when
 `val_fraction × clips >= 1`; with fewer clips the last `val_fraction` of every clip is.
@@ -17,6 +20,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from dyadbot.audio import FEATURE_NAMES, AudioFeatures, FeatureStats
 from dyadbot.errors import InputError
 from dyadbot.training.parts import part_features, stream
 from dyadbot.training.sources import Clip
@@ -121,6 +125,23 @@ def segment_part(clips: Sequence[Clip], seg: Segment, part: str, n_expr: int) ->
     m = clips[seg.clip].motion
     sl = slice(seg.start, seg.end)
     return part_features(m.poses[seg.person, sl], m.expressions[seg.person, sl], part, n_expr)
+
+
+def segment_features(feats: AudioFeatures, start: int, end: int) -> AudioFeatures:
+    """Frames [start, end) of one person's audio features."""
+    return AudioFeatures(**{k: getattr(feats, k)[start:end] for k in FEATURE_NAMES}, fps=feats.fps)
+
+
+def fit_feature_stats(clips: Sequence[Clip], segments: Sequence[Segment]) -> FeatureStats:
+    """FeatureStats over every feature of the training segments (shared by every model)."""
+    feats = [segment_features(clips[s.clip].features[s.person], s.start, s.end) for s in segments]
+    return FeatureStats.fit(feats, FEATURE_NAMES)
+
+
+def content_columns(stats: FeatureStats, names: Sequence[str]) -> np.ndarray:
+    """Columns of the normalised full feature matrix that hold `names`, in that order."""
+    where = {n: (a, b) for n, a, b in stats.layout}
+    return np.concatenate([np.arange(*where[n]) for n in names])
 
 
 class WindowDataset(Dataset):

@@ -248,7 +248,7 @@ def _exporter(kind: str, where: Path) -> Callable[[ck.Checkpoint, Path], ExportP
 
 def export_model_dir(checkpoints: Sequence[str | Path], out_dir: str | Path,
                      int8: bool = False) -> Manifest:
-    """Export every checkpoint (files or run folders) into `out_dir` with a manifest."""
+    """Export every checkpoint (files, run folders, folders of run folders) into `out_dir`."""
     out_dir = Path(out_dir)
     if out_dir.exists() and (not out_dir.is_dir() or (any(out_dir.iterdir())
                                                       and not (out_dir / MANIFEST_FILE).is_file())):
@@ -256,7 +256,7 @@ def export_model_dir(checkpoints: Sequence[str | Path], out_dir: str | Path,
     parent = out_dir.parent if str(out_dir.parent) else Path(".")
     if not parent.is_dir():
         raise InputError(f"-o {out_dir}: folder {parent} does not exist; create it first")
-    loaded = [ck.load(p) for p in checkpoints]
+    loaded = [ck.load(p) for p in ck.expand_runs(checkpoints)]
     if not loaded:
         raise InputError("give at least one checkpoint (a .pt file or a training run folder)")
     seen: dict[str, Path] = {}

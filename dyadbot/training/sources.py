@@ -1,15 +1,17 @@
-"""Reading training clips: the thin layer between folders on disk and `Clip` objects.
+"""Training clips from `--data`, read through the corpus loader, with per-person audio features.
 
 `--data` may be
-  - a corpus folder: one sub-folder per clip with motion.npz (DyadMotion) and optionally
-    audio.wav (one channel per person) and words.json;
-  - a folder of DyadMotion .npz files (e.g. BEAT2 converted by `dyadbot retarget`'s readers);
-  - a single DyadMotion .npz file.
-A clip that cannot be used is skipped with one warning, and the count is reported; no usable
-clip at all is an `InputError`. Audio features are computed per person (channel p) and can
-be cached in a folder, keyed by the clip, the file's size and time, and the FeatureConfig.
-Everything else (windows, roles, statistics) works on `Clip` objects, so tests build clips
-from `DyadMotion`s in memory.
+  - a corpus folder (ours or HoCo-like): one sub-folder per clip with motion.npz, audio.wav
+    (one channel per person) and words.json, read by `dyadbot.corpus.iter_clips`;
+  - a BEAT2 folder: `<stem>.npz` + `<stem>.wav` pairs, read by `dyadbot.corpus.iter_beat2`
+    as speaker-only clips (one person, speaking throughout);
+  - a folder of motion `.npz` files without audio, or one such file (any format
+    `dyadbot.importers.load_motion` reads): motion only, enough for the VQ-VAEs.
+A clip that cannot be used (missing, unreadable, silent, mono for two people, audio and
+motion lengths apart, wrong frame rate) is skipped with one `SkippedClip` warning; after
+the folder one `CorpusSkipSummary` warning gives the count. No usable clip is an
+`InputError`. Audio features are computed per person (channel p, that person's words) and
+can be cached in a folder, keyed by the files' size and time and the FeatureConfig.
 """
 
 from __future__ import annotations
@@ -17,30 +19,31 @@ from __future__ import annotations
 import hashlib
 import json
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from dyadbot.audio import AudioError, AudioFeatures, FeatureConfig, extract_features, load_audio
+from dyadbot.audio import AudioError, AudioFeatures, FeatureConfig, extract_features
+from dyadbot.corpus import (
+    CorpusClip,
+    CorpusSkipSummary,
+    LoadReport,
+    SkippedClip,
+    iter_beat2,
+    iter_clips,
+)
 from dyadbot.errors import InputError
 from dyadbot.motion import DyadMotion
-
-MOTION_FILE = "motion.npz"
-AUDIO_FILE = "audio.wav"
-WORDS_FILE = "words.json"
-MAX_AUDIO_MISMATCH_S = 0.5
 
 
 @dataclass(frozen=True)
 class ClipSource:
-    """Where one clip's files are."""
+    """The files one clip came from (the feature cache keys on them)."""
 
     name: str
-    motion: Path
-    audio: Path | None = None
-    words: Path | None = None
+    files: tuple[Path, ...] = ()
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,108 +62,128 @@ class Clip:
         return min(self.motion.n_frames, *(f.n_frames for f in self.features))
 
 
-def find_sources(root: str | Path) -> list[ClipSource]:
-    """The clips under `root`, sorted by name (see the module docstring for the layouts)."""
-    root = Path(root)
+@dataclass
+class _Tally:
+    total: int = 0
+    skipped: int = 0
+
+
+def data_kind(root: Path) -> str:
+    """'corpus', 'beat2' or 'motion' for a `--data` path (see the module docstring)."""
     if root.is_file():
         if root.suffix.lower() != ".npz":
-            raise InputError(f"--data {root}: give a corpus folder or a DyadMotion .npz file")
-        return [ClipSource(root.stem, root)]
+            raise InputError(f"--data {root}: give a corpus folder, a BEAT2 folder or a motion .npz file")
+        return "motion"
     if not root.is_dir():
-        raise InputError(f"--data {root}: no such folder; give a corpus folder "
-                         "(one sub-folder per clip with motion.npz) or a .npz file")
-    out = []
-    for sub in sorted(p for p in root.iterdir() if p.is_dir()):
-        if (sub / MOTION_FILE).is_file():
-            audio, words = sub / AUDIO_FILE, sub / WORDS_FILE
-            out.append(ClipSource(sub.name, sub / MOTION_FILE, audio if audio.is_file() else None,
-                                  words if words.is_file() else None))
-    out += [ClipSource(p.stem, p) for p in sorted(root.glob("*.npz"))]
-    if not out:
-        raise InputError(f"--data {root}: no clips found (expected sub-folders with "
-                         f"{MOTION_FILE}, or .npz files)")
-    return out
+        raise InputError(f"--data {root}: no such folder; give a corpus folder (one sub-folder "
+                         "per clip, as `dyadbot corpus synth` writes), a BEAT2 folder or a .npz file")
+    npz = sorted(root.glob("*.npz"))
+    if npz:
+        return "beat2" if any(p.with_suffix(".wav").is_file() for p in npz) else "motion"
+    if any(p.is_dir() and not p.name.startswith(".") for p in root.iterdir()):
+        return "corpus"
+    raise InputError(f"--data {root}: no clips found (expected clip sub-folders with motion.npz "
+                     "and audio.wav, or .npz files)")
 
 
-def load_clips(sources: Sequence[ClipSource], audio: bool = False,
-               feature_config: FeatureConfig | None = None,
-               cache_dir: Path | None = None) -> list[Clip]:
-    """Load every usable clip; `audio=True` also computes per-person features (needs audio)."""
-    clips, skipped = [], 0
-    for src in sources:
-        try:
-            clips.append(load_clip(src, audio, feature_config, cache_dir))
-        except InputError as e:
-            warnings.warn(f"skipping clip {src.name}: {e}", stacklevel=2)
-            skipped += 1
-    if skipped:
-        warnings.warn(f"{skipped} of {len(sources)} clip(s) skipped", stacklevel=2)
+def read_clips(data: str | Path, audio: bool = False, feature_config: FeatureConfig | None = None,
+               cache_dir: Path | None = None, notes: bool = True) -> list[Clip]:
+    """Every usable clip of `data`; `audio=True` also computes per-person features.
+
+    `notes=False` silences the skip warnings (the other ranks of a torchrun job).
+    """
+    root = Path(data)
+    kind = data_kind(root)
+    cfg = feature_config or FeatureConfig()
+    tally = _Tally()
+    clips: list[Clip] = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("always" if notes else "ignore", SkippedClip)  # one per clip
+        warnings.filterwarnings("ignore", category=CorpusSkipSummary)  # ours comes below
+        if kind == "motion":
+            if audio:
+                raise InputError(f"--data {root}: this model trains on audio, but these are motion "
+                                 "files only; give a corpus folder or BEAT2 .npz + .wav pairs")
+            clips = list(_motion_clips(root, tally))
+        else:
+            report = LoadReport()
+            load = iter_clips if kind == "corpus" else iter_beat2
+            for cc in load(root, sr=cfg.sr, report=report):
+                clip = _with_features(cc, kind, audio, cfg, cache_dir)
+                if clip is None:
+                    tally.skipped += 1
+                else:
+                    clips.append(clip)
+            tally.total, tally.skipped = report.used + report.skipped, tally.skipped + report.skipped
+    if tally.skipped and notes:
+        warnings.warn(f"{root}: skipped {tally.skipped} of {tally.total} clip(s); used "
+                      f"{len(clips)}", CorpusSkipSummary, stacklevel=2)
     if not clips:
-        raise InputError(f"none of the {len(sources)} clip(s) could be used; see the notes above")
+        raise InputError(f"--data {root}: none of the {tally.total} clip(s) could be used; "
+                         "see the notes above")
     return clips
 
 
-def load_clip(src: ClipSource, audio: bool = False, feature_config: FeatureConfig | None = None,
-              cache_dir: Path | None = None) -> Clip:
-    """One clip; raises InputError (one line) when it cannot be used."""
-    motion = DyadMotion.load(src.motion)
+def _skip(where: Path | str, why: str) -> None:
+    warnings.warn(f"{where}: skipped: {why}", SkippedClip, stacklevel=3)
+
+
+def _motion_clips(root: Path, tally: _Tally) -> Iterator[Clip]:
+    from dyadbot.importers import load_motion
+
+    for path in [root] if root.is_file() else sorted(root.glob("*.npz")):
+        tally.total += 1
+        try:
+            motion = load_motion(path)
+        except InputError as e:
+            tally.skipped += 1
+            _skip(path, str(e).replace(f"{path}: ", ""))
+            continue
+        yield Clip(path.stem, motion, None, ClipSource(path.stem, (path,)))
+
+
+def _with_features(cc: CorpusClip, kind: str, audio: bool, cfg: FeatureConfig,
+                   cache_dir: Path | None) -> Clip | None:
+    """The training Clip of a loaded corpus clip (features when `audio`); None if unusable."""
+    where = cc.folder if kind == "corpus" else cc.folder / f"{cc.name}.npz"
+    files = ((cc.folder / "audio.wav", cc.folder / "words.json") if kind == "corpus"
+             else (cc.folder / f"{cc.name}.wav",))
+    src = ClipSource(cc.name, files)
+    if abs(cc.motion.fps - cfg.fps) > 1e-6:
+        _skip(where, f"motion is at {cc.motion.fps:g} fps but features are at {cfg.fps:g} fps; "
+                     "resample the motion")
+        return None
     if not audio:
-        return Clip(src.name, motion, None, src)
-    if src.audio is None:
-        raise InputError(f"{src.motion.parent}: no {AUDIO_FILE} beside the motion; "
-                         "this model trains on audio")
-    cfg = feature_config or FeatureConfig()
-    if abs(cfg.fps - motion.fps) > 1e-6:
-        raise InputError(f"{src.motion}: motion is at {motion.fps:g} fps but features are at "
-                         f"{cfg.fps:g} fps; resample the motion")
-    feats = tuple(_cached_features(src, p, motion.n_people, cfg, cache_dir)
-                  for p in range(motion.n_people))
-    gap = abs(feats[0].n_frames - motion.n_frames) / motion.fps
-    if gap > MAX_AUDIO_MISMATCH_S:
-        raise InputError(f"{src.audio}: audio lasts {feats[0].n_frames / cfg.fps:.2f} s but the "
-                         f"motion {motion.duration:.2f} s; they must match")
-    return Clip(src.name, motion, feats, src)
-
-
-def person_features(samples: np.ndarray, person: int, n_people: int, sr: int,
-                    cfg: FeatureConfig, where: str) -> AudioFeatures:
-    """Features of one person's channel of (C, N) samples (a mono file serves one person)."""
-    if samples.shape[0] < n_people:
-        raise InputError(f"{where}: has {samples.shape[0]} channel(s) for {n_people} people; "
-                         "the audio needs one channel per person")
-    y = samples[person]
-    if not np.any(np.abs(y) > 1e-6):
-        raise InputError(f"{where}: channel {person} is silent")
+        return Clip(cc.name, cc.motion, None, src)
     try:
-        return extract_features(y, sr, None, cfg)
+        feats = tuple(_features(cc, src, p, cfg, cache_dir) for p in range(cc.motion.n_people))
     except AudioError as e:
-        raise InputError(f"{where}: {e}") from None
+        _skip(where, f"audio features failed ({e})")
+        return None
+    return Clip(cc.name, cc.motion, feats, src)
 
 
-def _cached_features(src: ClipSource, person: int, n_people: int, cfg: FeatureConfig,
-                     cache_dir: Path | None) -> AudioFeatures:
-    path = None
-    if cache_dir is not None:
-        st = src.audio.stat()
-        key = json.dumps([str(src.audio.resolve()), st.st_size, st.st_mtime_ns, person,
-                          cfg.to_dict()], sort_keys=True)
-        digest = hashlib.sha1(key.encode()).hexdigest()[:16]
-        path = Path(cache_dir) / f"{src.name}.p{person}.{digest}.npz"
-        if path.is_file():
-            with np.load(path) as z:
-                return AudioFeatures(**{k: z[k] for k in z.files if k != "fps"},
-                                     fps=float(z["fps"]))
-    try:
-        samples, sr = load_audio(src.audio, sr=cfg.sr, channel="all")
-    except AudioError as e:
-        raise InputError(str(e)) from None
-    feats = person_features(samples, person, n_people, sr, cfg, str(src.audio))
+def _features(cc: CorpusClip, src: ClipSource, person: int, cfg: FeatureConfig,
+              cache_dir: Path | None) -> AudioFeatures:
+    words = cc.words[person] if person < len(cc.words) else ()
+    path = _cache_path(src, person, cfg, cache_dir) if cache_dir is not None else None
+    if path is not None and path.is_file():
+        with np.load(path) as z:
+            return AudioFeatures(**{k: z[k] for k in z.files if k != "fps"}, fps=float(z["fps"]))
+    feats = extract_features(cc.audio[person], cc.sr, words or None, cfg)
     if path is not None:
         from dyadbot.atomic import atomic_output
 
         path.parent.mkdir(parents=True, exist_ok=True)
         with atomic_output(path) as tmp, open(tmp, "wb") as f:
             np.savez(f, fps=np.float64(feats.fps),
-                     **{k: getattr(feats, k) for k in AudioFeatures.__dataclass_fields__
-                        if k != "fps"})
+                     **{k: getattr(feats, k) for k in AudioFeatures.__dataclass_fields__ if k != "fps"})
     return feats
+
+
+def _cache_path(src: ClipSource, person: int, cfg: FeatureConfig, cache_dir: Path) -> Path:
+    stats = [[str(f.resolve()), f.stat().st_size, f.stat().st_mtime_ns] for f in src.files
+             if f.is_file()]
+    key = json.dumps([stats, person, cfg.to_dict()], sort_keys=True)
+    digest = hashlib.sha1(key.encode()).hexdigest()[:16]
+    return Path(cache_dir) / f"{src.name}.p{person}.{digest}.npz"

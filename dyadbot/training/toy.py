@@ -75,7 +75,10 @@ def toy_clips(n: int = 4, seconds: float = 8.0, seed: int = 0, audio: bool = Tru
 
 
 def write_toy_corpus(root: Path, n: int = 4, seconds: float = 8.0, seed: int = 0) -> Path:
-    """A corpus folder laid out like the synthetic corpus (motion.npz + stereo audio.wav)."""
+    """A corpus folder laid out like the synthetic corpus (motion.npz, stereo audio.wav and
+    words.json with no words)."""
+    import json
+
     import soundfile as sf
 
     root = Path(root)
@@ -85,4 +88,5 @@ def write_toy_corpus(root: Path, n: int = 4, seconds: float = 8.0, seed: int = 0
         d.mkdir(parents=True, exist_ok=True)
         motion.save(d / "motion.npz")
         sf.write(d / "audio.wav", wav.T, SR)
+        (d / "words.json").write_text(json.dumps({"names": list(motion.names), "words": [[], []]}))
     return root

@@ -5,10 +5,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-import numpy as np
 import torch
 
-from dyadbot.audio import FEATURE_NAMES, FeatureConfig, FeatureStats
+from dyadbot.audio import FeatureConfig
 from dyadbot.errors import InputError
 from dyadbot.training import checkpoint as ck
 from dyadbot.training.config import TrainConfig
@@ -16,9 +15,11 @@ from dyadbot.training.data import (
     UNKNOWN_IDENTITY,
     IdentityTable,
     MotionStats,
-    Segment,
     WindowDataset,
+    content_columns,
+    fit_feature_stats,
     role_windows,
+    segment_features,
     segment_part,
     split_clips,
 )
@@ -31,18 +32,6 @@ from dyadbot.training.sources import Clip
 KIND = "face"
 STREAM = "speaker_face"
 MAX_VAL_WINDOWS = 512
-
-
-def fit_feature_stats(clips: Sequence[Clip], segments: Sequence[Segment]) -> FeatureStats:
-    """FeatureStats over every feature of the training segments (shared by every model)."""
-    feats = [_slice(clips[s.clip].features[s.person], s.start, s.end) for s in segments]
-    return FeatureStats.fit(feats, FEATURE_NAMES)
-
-
-def content_columns(stats: FeatureStats, names: Sequence[str]) -> np.ndarray:
-    """Columns of the normalised full feature matrix that hold `names`, in that order."""
-    where = {n: (a, b) for n, a, b in stats.layout}
-    return np.concatenate([np.arange(*where[n]) for n in names])
 
 
 def face_task(cfg: TrainConfig, clips: Sequence[Clip], data_note: str = "",
@@ -59,7 +48,7 @@ def face_task(cfg: TrainConfig, clips: Sequence[Clip], data_note: str = "",
         motion, audio = [], []
         for seg in segments:
             motion.append(segment_part(clips, seg, "face", cfg.n_expr))
-            full = stats.apply(_slice(clips[seg.clip].features[seg.person], seg.start, seg.end))
+            full = stats.apply(segment_features(clips[seg.clip].features[seg.person], seg.start, seg.end))
             audio.append(full[:, cols])
         return {"motion": motion, "audio": audio}
 
@@ -135,10 +124,3 @@ def load_face(path: str | Path, device: str = "cpu") -> tuple[FaceRegressor, ck.
                           len(c.meta["identities"]) + 1, cfg.face)
     model.load_state_dict(c.model)
     return model.eval().to(device), c
-
-
-def _slice(feats, start: int, end: int):
-    from dyadbot.audio import AudioFeatures
-
-    return AudioFeatures(**{k: getattr(feats, k)[start:end] for k in FEATURE_NAMES},
-                         fps=feats.fps)

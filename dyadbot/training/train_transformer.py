@@ -19,11 +19,20 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset, default_collate
 
-from dyadbot.audio import FeatureStats
+from dyadbot.audio import FeatureConfig, FeatureStats
 from dyadbot.errors import InputError
 from dyadbot.training import checkpoint as ck
 from dyadbot.training.config import TrainConfig
-from dyadbot.training.data import IdentityTable, Segment, role_windows, segment_part, split_clips
+from dyadbot.training.data import (
+    IdentityTable,
+    Segment,
+    content_columns,
+    fit_feature_stats,
+    role_windows,
+    segment_features,
+    segment_part,
+    split_clips,
+)
 from dyadbot.training.ddp import unwrap
 from dyadbot.training.encoders import ConditionConfig
 from dyadbot.training.loop import LoopSettings, StepResult, TrainResult, TrainTask, train
@@ -37,14 +46,14 @@ MAX_VAL_WINDOWS = 256
 
 
 def chain_config(cfg: TrainConfig, feature_dim: int, n_identities: int,
-                 codebook_size: int | None = None) -> ChainConfig:
+                 codebook_size: int | None = None, n_mels: int | None = None) -> ChainConfig:
     """The network's settings from a TrainConfig (`transformer` section, `ablation`, VQ size)."""
     t = cfg.transformer
     window = cfg.vq.window
     if t.block_size < len(TOKEN_ORDER):
         raise InputError(f"transformer.block_size={t.block_size} holds no whole step of "
                          f"{len(TOKEN_ORDER)} tokens")
-    cond = ConditionConfig(feature_dim=feature_dim, n_mels=_n_mels(), window=window,
+    cond = ConditionConfig(feature_dim=feature_dim, n_mels=n_mels or FeatureConfig().n_mels, window=window,
                            lookahead_frames=t.audio_lookahead, audio_width=t.audio_hidden,
                            style_width=t.audio_hidden, style_dim=t.style_dim,
                            style_window_steps=max(1, t.style_window // window),
@@ -54,12 +63,6 @@ def chain_config(cfg: TrainConfig, feature_dim: int, n_identities: int,
                        block_steps=t.block_size // len(TOKEN_ORDER),
                        codebook_sizes=(k,) * len(TOKEN_ORDER), dropout=t.dropout,
                        variant=cfg.ablation, condition=cond)
-
-
-def _n_mels() -> int:
-    from dyadbot.audio import FeatureConfig
-
-    return FeatureConfig().n_mels
 
 
 # --- token data ---------------------------------------------------------------------------
@@ -149,8 +152,6 @@ def tokenize(clips: Sequence[Clip], segments: Sequence[Segment], vqs: Mapping[st
              stats: FeatureStats, feature_names: Sequence[str], ids: IdentityTable,
              n_expr: int, steps: int, window: int) -> list[TokenClip]:
     """Token clips of every two-person segment pairing in which the speaker speaks."""
-    from dyadbot.training.train_face import _slice, content_columns
-
     cols, mel_cols = content_columns(stats, feature_names), content_columns(stats, ["mel"])
     by_clip: dict[int, dict[int, Segment]] = {}
     for seg in segments:
@@ -173,7 +174,7 @@ def tokenize(clips: Sequence[Clip], segments: Sequence[Segment], vqs: Mapping[st
             codes = np.stack([_encode(vqs[name], clips, seg if stream(name).role == "speaker"
                                       else other, stream(name).part, n_expr)
                               for name in TOKEN_ORDER], axis=1)
-            full = stats.apply(_slice(clips[c].features[p], seg.start, seg.end))
+            full = stats.apply(segment_features(clips[c].features[p], seg.start, seg.end))
             names = clips[c].motion.names
             out.append(TokenClip(codes, full[:, cols], full[:, mel_cols], ids.id(names[p]),
                                  ids.id(names[q]), starts))
@@ -206,10 +207,9 @@ def load_vqs(paths: Mapping[str, str | Path], device: str = "cpu") -> dict[str, 
 
 
 def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[str, str | Path],
-                     data_note: str = "", feature_config=None) -> TrainTask:
+                     data_note: str = "", feature_config: FeatureConfig | None = None
+                     ) -> TrainTask:
     """The TrainTask of the chain transformer on `clips`, tokenised by the given VQ-VAEs."""
-    from dyadbot.training.train_face import content_columns, fit_feature_stats
-
     if any(c.features is None for c in clips):
         raise InputError("the transformer needs audio: every clip needs its audio.wav")
     vqs = load_vqs(vq_paths)
@@ -222,7 +222,8 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
     stats = fit_feature_stats(clips, split.train)
     ids = IdentityTable.of(clips)
     feature_dim = int(content_columns(stats, cfg.transformer.features).size)
-    mcfg = chain_config(cfg, feature_dim, len(ids) - 1, max(sizes))
+    n_mels = int(content_columns(stats, ["mel"]).size)
+    mcfg = chain_config(cfg, feature_dim, len(ids) - 1, max(sizes), n_mels)
     mcfg = ChainConfig.from_dict({**mcfg.to_dict(), "codebook_sizes": [
         int(vqs[s].cfg.codebook_size) for s in TOKEN_ORDER]})
     args = (stats, cfg.transformer.features, ids, cfg.n_expr, mcfg.block_steps, windows.pop())
@@ -231,8 +232,6 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
         raise InputError(f"no speaker windows of {mcfg.block_steps} steps in two-person "
                          "training clips; the transformer needs dyadic clips with audio")
     val_data = tokenize(clips, split.val, vqs, *args)
-    from dyadbot.audio import FeatureConfig
-
     meta = {"config": cfg.to_dict(), "features": list(cfg.transformer.features),
             "feature_stats": stats.to_dict(),
             "feature_config": (feature_config or FeatureConfig()).to_dict(),
@@ -245,7 +244,8 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
 
 def run(cfg: TrainConfig, clips: Sequence[Clip], run_dir: Path, settings: LoopSettings,
         resume: bool = False, data_note: str = "",
-        vq_paths: Mapping[str, str | Path] | None = None, feature_config=None) -> TrainResult:
+        vq_paths: Mapping[str, str | Path] | None = None,
+        feature_config: FeatureConfig | None = None) -> TrainResult:
     """Train the chain transformer (the `dyadbot train transformer` command's work)."""
     if not vq_paths:
         raise InputError("train transformer needs the five VQ-VAE runs (--vq STREAM=RUN_DIR "
