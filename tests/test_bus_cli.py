@@ -254,3 +254,11 @@ def test_emulate_command_serves_a_port():
     finally:
         proc.send_signal(signal.SIGINT)
         assert proc.wait(timeout=10) == 0
+
+
+def test_a_servo_with_a_standing_alarm_is_refused(dxl_traj, capsys):
+    with emulators([load_robot("desk-dxl")]) as emus:
+        emus["desk-dxl"].trip(4)  # overload left over from an earlier run
+        assert main(["play", str(dxl_traj), "--port", f"desk-dxl={emus['desk-dxl'].path}", "--force"]) == 2
+        assert all(not s.logs.goals and not s.torque for s in emus["desk-dxl"].servos.values())
+    assert "servo 4 (head_roll) of desk-dxl reports overload from before" in _one_error_line(capsys)

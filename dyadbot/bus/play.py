@@ -123,6 +123,8 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
                                      retries=opts.retries))
         streamers = [RobotStreamer(rb, settings[rb.robot.name], control) for rb in opened]
         starts = {st.name: st.read_start_pose() for st in streamers}
+        for st in streamers:
+            st.check_alarms()
     except BaseException:
         for rb in opened:
             rb.close()
@@ -140,12 +142,21 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
                 st.arm()
         except BaseException:
             for st in armed:
-                st.torque_off()
+                with contextlib.suppress(Exception):
+                    st.torque_off()
             for rb in opened:
                 rb.close()
             raise
-        if callable(opts.on_armed):
-            opts.on_armed(streamers)
+        try:
+            if callable(opts.on_armed):
+                opts.on_armed(streamers)
+        except BaseException:
+            for st in streamers:
+                with contextlib.suppress(Exception):
+                    st.torque_off()
+            for rb in opened:
+                rb.close()
+            raise
         try:
             _run_threads(streamers, plans, starts, control, opts)
         finally:

@@ -122,20 +122,36 @@ class RobotStreamer:
                     f"(torque is off) or recalibrate with `dyadbot calibrate --robot {self.name}`"
                 )
 
+    def check_alarms(self) -> None:
+        """Refuse to start on a servo that still reports an alarm (e.g. an earlier overload)."""
+        vendor = self.bus.vendor
+        for i in self.ids:
+            value, error = self.bus.read(i, vendor.health_register, attempts=3)
+            alarm = vendor.describe_alarm(error, value)
+            if alarm:
+                raise BusError(f"{self.jm.joint_label(i)} of {self.name} reports {alarm} from before; "
+                               "remove the cause and power-cycle it (Dynamixel: or reboot it), then try again")
+
     def arm(self) -> None:
-        """Servo-side caps as a backstop, goal = present (no snap), then torque on."""
-        s, t = self.settings, self.bus.table
-        self.bus.sync_write("velocity_cap", {i: t.velocity_raw(v * s.servo_cap_margin)
-                                             for i, v in zip(self.ids, self.jm.vmax, strict=True)})
-        self.bus.sync_write("acceleration_cap", {
+        """Servo-side caps as a backstop, goal = present (acknowledged, so nothing can snap to
+        an old goal), then torque on, read back on every servo."""
+        s, t, bus = self.settings, self.bus.table, self.bus
+        bus.sync_write("velocity_cap", {i: t.velocity_raw(v * s.servo_cap_margin)
+                                        for i, v in zip(self.ids, self.jm.vmax, strict=True)})
+        bus.sync_write("acceleration_cap", {
             i: 0 if a * s.servo_cap_margin > t.acceleration_cap_max * t.acceleration_unit
             else t.acceleration_raw(a * s.servo_cap_margin) for i, a in zip(self.ids, self.jm.amax, strict=True)})
-        self.bus.sync_write("goal_position", self.present_ticks)
-        refused = [i for i in self.ids if not self.bus.write(i, "torque_enable", 1, attempts=3)[0]]
+        failed = [i for i in self.ids if not bus.write(i, "goal_position", self.present_ticks[i], attempts=3)[0]]
+        if failed:
+            raise BusFault(f"{self.jm.labels(failed)} of {self.name} did not acknowledge the start goal; "
+                           "torque was not turned on — check those servos' cables")
+        for i in self.ids:
+            bus.write(i, "torque_enable", 1, attempts=3)
+        refused = [i for i in self.ids if bus.read(i, "torque_enable", attempts=3)[0] != 1]
         if refused:
             self.torque_off()
-            raise BusFault(f"{self.jm.labels(refused)} of {self.name} did not acknowledge torque on; "
-                           "torque is off again — check those servos' power and cables")
+            raise BusFault(f"{self.jm.labels(refused)} of {self.name} did not turn torque on; torque is off "
+                           "again — check those servos' power, cables and alarms")
 
     def startup_duration(self, q_start: np.ndarray, first: np.ndarray) -> float:
         s = self.settings
@@ -177,10 +193,14 @@ class RobotStreamer:
         k = 0
         while True:
             k_run, t_start = clock.wait(k)
+            late = t_start - clock.deadline(k)
             if k_run > k:
-                self.stats.missed += k_run - k
+                self.stats.missed += k_run - k  # skipped
+            elif late > 0.5 * clock.dt:
+                self.stats.missed += 1  # ran, but more than half a period late
             k = k_run
             self.stats.starts.append(t_start)
+            self.stats.lateness.append(max(0.0, t_start - clock.deadline(k)))
 
             # what to aim at
             wanted = self.control.mode if not faulted else HOLD

@@ -19,7 +19,8 @@ class TickStats:
     dt: float
     starts: array = field(default_factory=lambda: array("d"))
     errors: array = field(default_factory=lambda: array("d"))  # max |commanded − present| per read, rad
-    missed: int = 0  # deadlines skipped or overrun
+    lateness: array = field(default_factory=lambda: array("d"))  # tick start − its deadline, s
+    missed: int = 0  # ticks skipped, or started more than half a period late
     reads_failed: int = 0
     read_retries: int = 0
 
@@ -31,13 +32,15 @@ class TickStats:
         jitter = np.abs(periods - self.dt) * 1e3
         span = starts[-1] - starts[0] if len(starts) > 1 else 0.0
         errors = np.array(self.errors[:], dtype=np.float64)
+        late = np.array(self.lateness[first:], dtype=np.float64) * 1e3
         return {
             "ticks": int(len(starts)),
-            "rate_hz": round((len(starts) - 1) / span, 3) if span > 0 else 0.0,
+            "rate_hz": round(float((len(starts) - 1) / span), 3) if span > 0 else 0.0,
             "target_hz": round(1.0 / self.dt, 3),
             "jitter_p50_ms": round(_pct(jitter, 50), 4),
             "jitter_p99_ms": round(_pct(jitter, 99), 4),
             "jitter_max_ms": round(float(jitter.max()) if len(jitter) else 0.0, 4),
+            "lateness_p99_ms": round(_pct(late, 99), 4),
             "missed_deadlines": self.missed,
             "reads_failed": self.reads_failed,
             "read_retries": self.read_retries,

@@ -131,6 +131,7 @@ def play_on_ports(traj, port_specs: list[str] | None, args) -> int:
     """Stream an in-memory trajectory to hardware (used by `play` and by `replay --port`).
 
     The caller has already run (or skipped) the MuJoCo check."""
+    from dyadbot.bus.errors import BusFault
     from dyadbot.bus.play import PlayOptions, play_trajectory
 
     ports = parse_ports(port_specs, traj.robots)
@@ -152,7 +153,11 @@ def play_on_ports(traj, port_specs: list[str] | None, args) -> int:
         timeout_ms=getattr(args, "timeout_ms", None),
         retries=getattr(args, "retries", None),
     )
-    report = play_trajectory(traj, ports, options=options)
+    try:
+        report = play_trajectory(traj, ports, options=options)
+    except BusFault as e:  # found while arming; torque is off again
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_FAULT
     for w in report.warnings:
         print(f"warning: {w}", file=sys.stderr)
     if not quiet:
@@ -331,9 +336,23 @@ def _bus_args(p) -> None:
     p.add_argument("--retries", type=int, default=None, help="read retries per tick (default: robot.toml)")
 
 
+def _faults_exit_1(func):
+    """A fault found while running (the robots already stopped) → one line, exit code 1."""
+    def run(args) -> int:
+        from dyadbot.bus.errors import BusFault
+
+        try:
+            return func(args)
+        except BusFault as e:
+            print(f"error: {e}", file=sys.stderr)
+            return EXIT_FAULT
+    run.__name__ = func.__name__
+    return run
+
+
 def register(sub) -> None:
     p = command(sub, "scan", "Find the servos on a port: protocol, baud rate, id and model.",
-                "dyadbot scan --port /dev/ttyUSB0 --ids 1-20", cmd_scan)
+                "dyadbot scan --port /dev/ttyUSB0 --ids 1-20", _faults_exit_1(cmd_scan))
     p.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyUSB0")
     p.add_argument("--protocol", choices=("all", "dynamixel2", "feetech_sts"), default="all")
     p.add_argument("--baud", help="baud rate(s) to try, comma-separated (default: all of each family)")
@@ -342,14 +361,14 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress lines")
 
     p = command(sub, "calibrate", "Record each joint's zero pose into the robot's calibration file.",
-                "dyadbot calibrate --robot desk-dxl --port /dev/ttyUSB0", cmd_calibrate)
+                "dyadbot calibrate --robot desk-dxl --port /dev/ttyUSB0", _faults_exit_1(cmd_calibrate))
     p.add_argument("--robot", required=True, help="robot name or path to its robot.toml")
     p.add_argument("--port", required=True, help="serial port of that robot")
     p.add_argument("--yes", action="store_true", help="take the present pose as zero without asking")
     p.add_argument("--output", help="calibration file to write (default: the user config folder)")
 
     p = command(sub, "play", "Stream a trajectory to servo buses (after a passing MuJoCo check).",
-                "dyadbot play talk_traj.npz --port desk-dxl=/dev/ttyUSB0 --port desk-sts=/dev/ttyUSB1", cmd_play)
+                "dyadbot play talk_traj.npz --port desk-dxl=/dev/ttyUSB0 --port desk-sts=/dev/ttyUSB1", _faults_exit_1(cmd_play))
     p.add_argument("trajectory", help="trajectory file (.npz)")
     p.add_argument("--port", action="append", metavar="ROBOT=PATH",
                    help="serial port per robot, e.g. desk-dxl=/dev/ttyUSB0 (repeatable)")
@@ -363,7 +382,7 @@ def register(sub) -> None:
     _bus_args(p)
 
     p = command(sub, "record", "Record a trajectory by moving a robot by hand (torque off).",
-                "dyadbot record --robot desk-sts --port /dev/ttyUSB1 -o wave.npz --duration 10", cmd_record)
+                "dyadbot record --robot desk-sts --port /dev/ttyUSB1 -o wave.npz --duration 10", _faults_exit_1(cmd_record))
     p.add_argument("--robot", required=True, help="robot name or path to its robot.toml")
     p.add_argument("--port", required=True, help="serial port of that robot")
     p.add_argument("-o", "--output", required=True, help="trajectory file to write (.npz)")
@@ -372,7 +391,7 @@ def register(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress line")
 
     p = command(sub, "emulate", "Serve a virtual servo bus for a robot on a pseudo-terminal; prints its path.",
-                "dyadbot emulate --robot desk-dxl", cmd_emulate)
+                "dyadbot emulate --robot desk-dxl", _faults_exit_1(cmd_emulate))
     p.add_argument("--robot", required=True, help="robot name or path to its robot.toml")
     p.add_argument("--wire-timing", action="store_true", help="delay replies by their time on the wire")
     p.add_argument("--drop", default="0", help="share of replies to drop (0..1)")
