@@ -127,6 +127,14 @@ def segment_part(clips: Sequence[Clip], seg: Segment, part: str, n_expr: int) ->
     return part_features(m.poses[seg.person, sl], m.expressions[seg.person, sl], part, n_expr)
 
 
+def data_description(clips: Sequence[Clip], source: str = "") -> dict:
+    """What a model was trained on, for its checkpoint and the model manifest."""
+    seconds = sum(c.n_frames / c.motion.fps for c in clips)
+    return {"source": source, "clips": len(clips), "hours": round(seconds / 3600, 4),
+            "people": len({n for c in clips for n in c.motion.names}),
+            "dyadic_clips": sum(c.motion.n_people == 2 for c in clips)}
+
+
 def segment_features(feats: AudioFeatures, start: int, end: int) -> AudioFeatures:
     """Frames [start, end) of one person's audio features."""
     return AudioFeatures(**{k: getattr(feats, k)[start:end] for k in FEATURE_NAMES}, fps=feats.fps)

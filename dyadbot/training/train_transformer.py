@@ -27,6 +27,7 @@ from dyadbot.training.data import (
     IdentityTable,
     Segment,
     content_columns,
+    data_description,
     fit_feature_stats,
     role_windows,
     segment_features,
@@ -237,7 +238,7 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
             "feature_config": (feature_config or FeatureConfig()).to_dict(),
             "identities": list(ids.names),
             "vq": {s: str(p) for s, p in vq_paths.items()},
-            "data": {"source": data_note, "clips": len(clips), "train_pairings": len(train_data),
+            "data": {**data_description(clips, data_note), "train_pairings": len(train_data),
                      "val_pairings": len(val_data), "val_clips": list(split.val_clips)}}
     return token_task(mcfg, cfg.transformer.optim, train_data, val_data, meta)
 

@@ -11,7 +11,13 @@ import torch
 from dyadbot.errors import InputError
 from dyadbot.training import checkpoint as ck
 from dyadbot.training.config import TrainConfig
-from dyadbot.training.data import MotionStats, WindowDataset, split_clips, stream_windows
+from dyadbot.training.data import (
+    MotionStats,
+    WindowDataset,
+    data_description,
+    split_clips,
+    stream_windows,
+)
 from dyadbot.training.loop import LoopSettings, StepResult, TrainResult, TrainTask, train
 from dyadbot.training.parts import VQ_STREAMS, part_dim, stream
 from dyadbot.training.sources import Clip
@@ -56,7 +62,7 @@ def vqvae_task(cfg: TrainConfig, clips: Sequence[Clip], stream_name: str,
 
     meta = {"config": cfg.to_dict(), "stream": stream_name, "role": st.role, "part": st.part,
             "dim": dim, "n_expr": cfg.n_expr, "motion_stats": stats.to_dict(),
-            "data": {"source": data_note, "clips": len(clips), "train_windows": len(windows),
+            "data": {**data_description(clips, data_note), "train_windows": len(windows),
                      "val_windows": len(val_windows), "val_clips": list(split.val_clips)}}
     return TrainTask(KIND, lambda: MotionVQVAE(dim, v, stats.mean, stats.std), dataset, step,
                      v.optim, meta, evaluate)
