@@ -140,8 +140,9 @@ def test_emulator_wire_timing_delays_replies_by_their_bytes():
 
 def test_wire_budget_from_packet_sizes():
     dxl, sts = vendor_for("dynamixel2"), vendor_for("feetech_sts")
-    # Dynamixel, 11 servos: sync write 14+11·5, sync read 14+11 plus 11 replies of 11+4,
-    # and half a health read (14 + 12) per tick
-    assert tick_bytes(dxl, 11) == 69 + 25 + 165 + 13
-    assert tick_bytes(sts, 8) == (8 + 8 * 3) + (8 + 8) + 8 * 8 + (8 + 7) / 2
-    assert wire_limit_hz(dxl, 11, 1_000_000) == pytest.approx(1e6 / 10 / 272)
+    # Dynamixel, 11 servos: sync write 14 + 11·(1+4), sync read 14 + 11, 11 replies of 11 + 4
+    assert tick_bytes(dxl, 11) == 69 + 25 + 165
+    assert tick_bytes(dxl, 11, health_every=2) == 69 + 25 + 165 + (14 + 12) / 2
+    # Feetech, 8 servos: sync write 8 + 8·(1+2), sync read 8 + 8, 8 replies of 6 + 2
+    assert tick_bytes(sts, 8) == 32 + 16 + 64
+    assert wire_limit_hz(dxl, 11, 1_000_000) == pytest.approx(1e6 / 10 / 259)

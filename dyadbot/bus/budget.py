@@ -1,8 +1,9 @@
 """Wire-time budget of one control tick, from packet sizes (8N1: 10 bits per byte).
 
-Per tick the streamer sends one sync write of Goal Position, one sync read of Present
-Position (request plus one status reply per servo) and, every `health_every` ticks, one
-single-register health read. Each reply also waits the servo's Return Delay Time.
+Per tick the streamer sends one sync write of Goal Position and one sync read of Present
+Position (request plus one status reply per servo; alarms ride on the replies' error bytes)
+and, when `health_every` is set, one single-register health read every that many ticks.
+Each reply also waits the servo's Return Delay Time.
 """
 
 from __future__ import annotations
@@ -10,7 +11,7 @@ from __future__ import annotations
 from dyadbot.bus.vendor import Vendor
 
 
-def tick_bytes(vendor: Vendor, n_servos: int, health_every: int = 2) -> float:
+def tick_bytes(vendor: Vendor, n_servos: int, health_every: int = 0) -> float:
     p, t = vendor.packets, vendor.table
     goal, present = t["goal_position"].size, t["present_position"].size
     health = t[vendor.health_register].size
@@ -20,7 +21,7 @@ def tick_bytes(vendor: Vendor, n_servos: int, health_every: int = 2) -> float:
     return per_tick
 
 
-def wire_limit_hz(vendor: Vendor, n_servos: int, baudrate: int, health_every: int = 2,
+def wire_limit_hz(vendor: Vendor, n_servos: int, baudrate: int, health_every: int = 0,
                   return_delay_us: float = 0.0) -> float:
     """The highest tick rate the wire itself allows (no host or USB latency)."""
     replies = n_servos + (1.0 / health_every if health_every else 0.0)

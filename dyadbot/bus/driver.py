@@ -47,6 +47,7 @@ class ServoBus:
         self.ph = vendor.make_packet_handler()
         self._sync_reads: dict[tuple[str, tuple[int, ...]], object] = {}
         self._sync_writes: dict[str, object] = {}
+        self.last_errors: dict[int, int] = {}  # status error byte per servo of the last sync read
         self._ok = vendor.sdk.COMM_SUCCESS
         self._timeout = vendor.sdk.COMM_RX_TIMEOUT
 
@@ -227,7 +228,7 @@ class ServoBus:
         key = (name, tuple(int(i) for i in ids))
         group = self._sync_reads.get(key)
         if group is None:
-            group = self.vendor.sdk.GroupSyncRead(self.port, self.ph, reg.address, reg.size)
+            group = _error_keeping(self.vendor.sdk.GroupSyncRead)(self.port, self.ph, reg.address, reg.size)
             for servo_id in key[1]:
                 group.addParam(servo_id)
             self._sync_reads[key] = group
@@ -247,6 +248,7 @@ class ServoBus:
                 self.counters.corrupt += 1
                 return None
             out[servo_id] = reg.from_bytes(data)
+        self.last_errors = dict(group.errors)
         return out
 
     def read_positions_confirmed(self, ids: Iterable[int], tolerance: int = 3,
@@ -263,3 +265,29 @@ class ServoBus:
                 return r
             previous = r
         return None
+
+
+_GROUPS: dict[type, type] = {}
+
+
+def _error_keeping(base: type) -> type:
+    """The SDK's GroupSyncRead, keeping each reply's status error byte (the SDK drops it).
+
+    Servos flag an alarm (overload, overheating, ...) in the error byte of every reply, so
+    the per-tick position read doubles as a health check at no extra wire time."""
+    if base not in _GROUPS:
+        class ErrorKeepingSyncRead(base):  # type: ignore[misc, valid-type]
+            def rxPacket(self):  # noqa: N802 - SDK API
+                self.errors = {}
+                self.last_result = False
+                result = None
+                for servo_id in self.data_dict:
+                    self.data_dict[servo_id], result, error = self.ph.readRx(self.port, servo_id, self.data_length)
+                    if result != 0:  # COMM_SUCCESS is 0 in both SDKs
+                        return result
+                    self.errors[servo_id] = error
+                self.last_result = True
+                return result
+
+        _GROUPS[base] = ErrorKeepingSyncRead
+    return _GROUPS[base]

@@ -31,7 +31,7 @@ class StreamSettings:
     move_fraction: float = 0.5  # startup and ease-to-rest moves use this share of the caps
     min_move_s: float = 0.5  # shortest startup / ease-to-rest move
     fault_after_s: float = 0.15  # no valid read for this long = persistent fault
-    health_every: int = 2  # ticks between round-robin health reads (0 = off)
+    health_every: int = 0  # ticks between extra round-robin health reads (0 = none; reply error bytes are always checked)
     servo_cap_margin: float = 1.25  # servo-side velocity/acceleration caps, × robot.toml caps
     settle_s: float = 0.5  # wait at most this long for the rest pose before torque off
     settle_tol: float = 0.03  # rad
@@ -96,6 +96,7 @@ class RobotStreamer:
         self.total_s = 0.0
         self._lost = False
         self._last_cmd: list[float] | None = None
+        self._flagged: list[int] = []
         p, t = self.bus.vendor.packets, self.bus.table
         wire_bytes = p.sync_read_request(len(self.ids)) + len(self.ids) * p.status(t["present_position"].size)
         self._read_time = wire_bytes * self.bus.byte_time + 0.001  # a good sync read, with margin
@@ -241,12 +242,18 @@ class RobotStreamer:
                 elif time.monotonic() - last_ok > s.fault_after_s:
                     faulted = True
                     self._fault(self._diagnose())
-                if not faulted and s.health_every and k % s.health_every == 0:
-                    alarm = self._check_health(self.ids[health_k % len(self.ids)])
+                # alarms ride on every reply's error byte; a flagged servo is confirmed by a
+                # direct read (which also names the alarm); `health_every` adds round-robin reads
+                suspects = self._flagged[:1]
+                if not suspects and s.health_every and k % s.health_every == 0:
+                    suspects = [self.ids[health_k % len(self.ids)]]
                     health_k += 1
+                for sid in suspects if not faulted else ():
+                    alarm = self._check_health(sid)
                     if alarm:
                         faulted = True
                         self._fault(alarm)
+                self._flagged = []
             self._last_cmd = cmd
             k += 1
 
@@ -276,6 +283,8 @@ class RobotStreamer:
             r = bus.sync_read("present_position", self.ids)
             if r is not None:
                 self.present_ticks = r
+                self._flagged = [i for i, e in bus.last_errors.items()
+                                 if bus.vendor.describe_alarm(e, None)]
                 if self._last_cmd is not None:
                     err = np.abs(self.jm.to_radians(r) - np.asarray(self._last_cmd))
                     self.stats.errors.append(float(err.max()))
