@@ -31,12 +31,26 @@ def _state(model) -> dict:
     return {k: v.detach().clone() for k, v in model.state_dict().items()}
 
 
-@pytest.mark.parametrize("kind", ["vqvae", "face"])
+def _token_task(cfg):
+    """The tiny chain transformer (dropout on) on random token clips."""
+    from dyadbot.training.train_transformer import TokenClip, chain_config, token_task
+
+    mcfg = chain_config(cfg, feature_dim=6, n_identities=2, codebook_size=8, n_mels=5)
+    rng = np.random.default_rng(0)
+    data = [TokenClip(rng.integers(0, 8, (12, 5)), rng.normal(size=(48, 6)).astype(np.float32),
+                      rng.normal(size=(48, 5)).astype(np.float32), 1, 2) for _ in range(3)]
+    return token_task(mcfg, cfg.transformer.optim, data, data[:1])
+
+
+@pytest.mark.parametrize("kind", ["vqvae", "face", "transformer"])
 def test_resume_continues_bit_for_bit(kind, clips, tmp_path):
     cfg = load_config("tiny", ["ckpt_every=20", "log_every=5", "val_every=10",
-                               "vq.optim.steps=40", "face.optim.steps=40", "vq.dead_after=3"])
+                               "vq.optim.steps=40", "face.optim.steps=40", "vq.dead_after=3",
+                               "transformer.optim.steps=40"])
 
     def task():
+        if kind == "transformer":
+            return _token_task(cfg)
         return vqvae_task(cfg, clips, "listener_hands") if kind == "vqvae" else face_task(cfg, clips)
 
     settings = LoopSettings.of(cfg, progress=False)
