@@ -206,3 +206,14 @@ def test_no_usable_clip_is_one_line_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and err.splitlines()[-1].startswith("error: ") and "none of the 1" in err
     assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.beat2
+def test_cli_trains_speaker_streams_on_beat2(beat2_npz, tmp_path, capsys):
+    rc = main(["train", "vqvae", "--stream", "all", "--config", "tiny", "--data",
+               str(beat2_npz.parent), "-o", str(tmp_path / "vq"), "--steps", "2", "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    assert "speaker-only data" in err
+    assert sorted(p.name for p in (tmp_path / "vq").iterdir()) == ["speaker_body", "speaker_hands"]
+    assert ck.load(tmp_path / "vq" / "speaker_body").meta["data"]["dyadic_clips"] == 0

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import sys
+import warnings
 from pathlib import Path
 
 from dyadbot.cli.common import command
@@ -68,13 +69,17 @@ def cmd_train_vqvae(args) -> int:
     _need("torch")
     from dyadbot.training import ddp, train_vqvae
     from dyadbot.training.loop import LoopSettings
-    from dyadbot.training.parts import VQ_STREAMS
+    from dyadbot.training.parts import VQ_STREAMS, stream
 
     cfg = _config(args)
     clips = _clips(args, audio=False)
     env = ddp.setup(args.device)
     try:
         streams = VQ_STREAMS if args.stream == "all" else (args.stream,)
+        if args.stream == "all" and all(c.motion.speaking.all() for c in clips):
+            streams = tuple(s for s in VQ_STREAMS if stream(s).role == "speaker")
+            warnings.warn(f"{args.data}: speaker-only data (nobody listens), so only "
+                          f"{' and '.join(streams)} are trained", stacklevel=1)
         for name in streams:
             run_dir = Path(args.output) / name if args.stream == "all" else Path(args.output)
             settings = LoopSettings.of(cfg, not args.no_progress, args.device)
