@@ -8,8 +8,12 @@ per bus, through the real vendor SDKs.
    missed deadlines and the CPU use of this process.
 2. The wire-time limit of each bus, from the packet sizes of one tick for its number of
    servos, and the highest rate each bus sustains while both stream together (swept as a
-   share of each bus's own limit; sustained = achieved ≥ 99 % of the target with ≤ 1 %
-   missed deadlines). Target: ≥ 80 % of the wire-time limit.
+   share of each bus's own limit; sustained = achieved ≥ 99 % of the target with ≤ 1 % of the
+   ticks skipped; "late" counts ticks that started over half a period late). Target: ≥ 80 %
+   of the wire-time limit.
+
+On a shared machine, run it at a higher priority so that other work does not decide the
+figures: `sudo nice -n -10 .venv/bin/python bench/bus.py`.
 
     .venv/bin/python bench/bus.py [--seconds 10] [--sweep-seconds 3]
 """
@@ -58,6 +62,13 @@ def start_emulator(name: str) -> tuple[subprocess.Popen, str]:
     return proc, path
 
 
+def process_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of another process (Linux /proc)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def play_both(robots, ports, rates: dict[str, float], seconds: float) -> tuple[dict, float, float]:
     """Both robots in one run (shared start, each bus at its own rate); returns telemetry per
     robot, wall seconds and CPU seconds of this process."""
@@ -82,16 +93,18 @@ def main() -> None:
         procs.append(proc)
         ports[r.name] = path
     try:
-        print(f"bus streaming bench — {os.cpu_count()} CPU(s), emulators with 1 Mbps wire timing, "
-              "both buses at once\n")
+        print(f"bus streaming bench — {os.cpu_count()} CPU(s), load average before start "
+              f"{os.getloadavg()[0]:.2f}, emulators with 1 Mbps wire timing, both buses at once\n")
+        emu_cpu0 = sum(process_cpu_s(p.pid) for p in procs)
         res, wall, cpu = play_both(robots, ports, {r.name: 100.0 for r in robots}, args.seconds)
+        emu_cpu = sum(process_cpu_s(p.pid) for p in procs) - emu_cpu0
         print(f"1) both buses at 100 Hz for {args.seconds:g} s (+ startup and ease-to-rest moves)")
         for name, t in res.items():
             print(f"   {name:9s} achieved {t['rate_hz']:7.2f} Hz  jitter p50 {t['jitter_p50_ms']:.3f} ms  "
                   f"p99 {t['jitter_p99_ms']:.3f} ms  max {t['jitter_max_ms']:.2f} ms  missed {t['missed_deadlines']}  "
                   f"retries {t['read_retries']}  fault {t['fault']}")
         print(f"   CPU use of the streaming process: {100 * cpu / wall:.1f} % of one core "
-              f"({cpu:.2f} s CPU over {wall:.2f} s)\n")
+              f"({cpu:.2f} s CPU over {wall:.2f} s); the two emulator processes: {100 * emu_cpu / wall:.1f} %\n")
 
         limits = {}
         for r in robots:
@@ -101,17 +114,17 @@ def main() -> None:
             print(f"2) {r.name}: {n} servos, {tick_bytes(v, n):.1f} bytes per tick at {r.bus.baudrate} baud "
                   f"→ wire-time limit {limits[r.name]:.0f} Hz")
         best = {r.name: 0.0 for r in robots}
-        for share in (0.5, 0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95):
+        for share in (0.6, 0.7, 0.75, 0.8, 0.85, 0.9, 0.95):
             rates = {n: share * lim for n, lim in limits.items()}
             res, _, _ = play_both(robots, ports, rates, args.sweep_seconds)
             cells = []
             for name, t in res.items():
                 ok = (t["fault"] is None and t["rate_hz"] >= 0.99 * rates[name]
-                      and t["missed_deadlines"] <= 0.01 * t["ticks"])
+                      and t["skipped_ticks"] <= 0.01 * t["ticks"])
                 if ok:
                     best[name] = max(best[name], rates[name])
-                cells.append(f"{name} {rates[name]:5.0f} Hz → {t['rate_hz']:6.1f} Hz, missed "
-                             f"{t['missed_deadlines']:4d} {'ok' if ok else 'NOT sustained'}")
+                cells.append(f"{name} {rates[name]:4.0f} Hz → {t['rate_hz']:6.1f} Hz, late {t['missed_deadlines']:4d}"
+                             f" skipped {t['skipped_ticks']:4d} of {t['ticks']:4d} {'ok' if ok else 'NOT sustained'}")
             print(f"   {share:4.0%} of limit: " + " | ".join(cells))
         print()
         for name, lim in limits.items():

@@ -209,8 +209,11 @@ class ServoBus:
         return ok and not (error & 0x7F)
 
     # --- group transactions ------------------------------------------------------------------
-    def sync_write(self, name: str, values: Mapping[int, int]) -> bool:
-        """One broadcast packet setting `name` on every servo in `values` (no replies)."""
+    def sync_write(self, name: str, values: Mapping[int, int], *, hold: bool = False) -> bool:
+        """One broadcast packet setting `name` on every servo in `values` (no replies).
+
+        `hold` keeps the packet back until the next transaction (or `flush`), so that both
+        leave in one write."""
         reg = self.table[name]
         group = self._sync_writes.get(name)
         if group is None:
@@ -219,11 +222,20 @@ class ServoBus:
         group.clearParam()
         for servo_id, value in values.items():
             group.addParam(int(servo_id), reg.to_bytes(value))
+        if hold:
+            self.port.hold_next_write()
         result = self._call(group.txPacket)
         return result == self._ok
 
-    def sync_read(self, name: str, ids: Iterable[int]) -> dict[int, int] | None:
-        """One sync-read of `name` from every id: id → value, or None if any reply failed."""
+    def flush(self) -> None:
+        """Send a packet kept back by `sync_write(..., hold=True)`."""
+        self._call(self.port.flush_held)
+
+    def sync_read(self, name: str, ids: Iterable[int], while_waiting=None) -> dict[int, int] | None:
+        """One sync-read of `name` from every id: id → value, or None if any reply failed.
+
+        `while_waiting()`, if given, runs after the request is sent and before the replies
+        are read (they queue up meanwhile), so the caller's work overlaps the wire time."""
         reg = self.table[name]
         key = (name, tuple(int(i) for i in ids))
         group = self._sync_reads.get(key)
@@ -232,7 +244,11 @@ class ServoBus:
             for servo_id in key[1]:
                 group.addParam(servo_id)
             self._sync_reads[key] = group
-        result = self._call(group.txRxPacket)
+        result = self._call(group.txPacket)
+        if result == self._ok:
+            if while_waiting is not None:
+                while_waiting()
+            result = self._call(group.rxPacket)
         if result is None:
             self.counters.transactions += 1
             self.counters.corrupt += 1

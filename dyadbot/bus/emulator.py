@@ -8,7 +8,8 @@ pty's termios) matches their own, as on a real bus.
 
 Options: `wire_timing` delays replies by the time the bytes would take on the wire at the
 port's baud rate (plus each servo's Return Delay Time), with the wire shared by requests
-and replies. `FaultPlan` drops, corrupts or delays replies at random; `remove_servo`,
+and replies. Replies reach the host the way a USB adapter forwards them: in packets of up
+to 62 bytes, each when its last byte has arrived (the adapter's latency timer is not modelled). `FaultPlan` drops, corrupts or delays replies at random; `remove_servo`,
 `trip` and `vanish` make a servo disappear, raise an overload, or close the whole port.
 """
 
@@ -29,11 +30,13 @@ from dataclasses import dataclass
 
 from dyadbot.bus import frames_dynamixel, frames_feetech
 from dyadbot.bus.emulated_servo import VirtualServo
+from dyadbot.bus.timerslack import tighten_timer_slack
 from dyadbot.bus.vendor import Vendor, vendor_for
 
 TCGETS2 = 0x802C542A  # Linux ioctl: termios2 with the actual baud rate
 BROADCAST = 0xFE
 PING, READ, WRITE, REBOOT, SYNC_READ, SYNC_WRITE = 0x01, 0x02, 0x03, 0x08, 0x82, 0x83
+USB_PACKET = 62  # payload bytes an FTDI-style adapter forwards per USB packet
 
 
 @dataclass
@@ -168,6 +171,7 @@ class BusEmulator:
                 setattr(self, name, None)
 
     def _serve(self) -> None:
+        tighten_timer_slack()
         while self._running:
             if self._vanish:
                 self._close_fds()
@@ -210,18 +214,32 @@ class BusEmulator:
             wire_end = max(arrived, self._wire_free) + ins.size * byte_time if self.wire_timing else arrived
             replies = self._execute(ins, baud, arrived)
             t = wire_end
+            chunk, chunk_at = b"", t
             for servo, packet in replies:
                 if self.wire_timing:
                     t += servo.return_delay_s + len(packet) * byte_time
-                self._reply(t, packet)
+                out = self._fault(t, packet)
+                if out is None:
+                    continue
+                at, packet = out
+                if at > t:  # a late reply travels on its own
+                    self._send(at, packet)
+                    continue
+                chunk, chunk_at = chunk + packet, at
+                if len(chunk) >= USB_PACKET:
+                    self._send(chunk_at, chunk)
+                    chunk = b""
+            if chunk:
+                self._send(chunk_at, chunk)
             self._wire_free = t if self.wire_timing else arrived
 
-    def _reply(self, at: float, packet: bytes) -> None:
+    def _fault(self, at: float, packet: bytes) -> tuple[float, bytes] | None:
+        """Apply the fault plan to one reply: None (dropped) or (when to send, bytes)."""
         f, rng = self.faults, self._rng
         self.stats.replies += 1
         if f.drop_rate and rng.random() < f.drop_rate:
             self.stats.dropped += 1
-            return
+            return None
         if f.corrupt_rate and rng.random() < f.corrupt_rate:
             self.stats.corrupted += 1
             data = bytearray(packet)
@@ -230,7 +248,7 @@ class BusEmulator:
         if f.late_rate and rng.random() < f.late_rate:
             self.stats.late += 1
             at += f.late_s
-        self._send(at, packet)
+        return at, packet
 
     # --- instructions --------------------------------------------------------------------------
     def _answering(self, servo_id: int, baud: int) -> VirtualServo | None:

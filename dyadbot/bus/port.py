@@ -63,15 +63,36 @@ def tuned_port_class(base: type) -> type:
                     raise OSError(errno.EIO, "device disconnected")
             return data
 
+        held: bytes = b""  # a packet kept back by `hold_next_write`
+        holding: bool = False
+
+        def hold_next_write(self) -> None:
+            """Keep the next packet back and send it with the one after: a goal write and the
+            read request that follows it then leave in one write (one USB transfer)."""
+            self.holding = True
+
         def writePort(self, packet):  # noqa: N802 - SDK API
-            data = bytes(packet)
+            if self.holding:
+                self.holding = False
+                self.held = bytes(packet)
+                return len(packet)
+            data, self.held = self.held + bytes(packet), b""
+            self._write_all(data)
+            return len(packet)
+
+        def flush_held(self) -> None:
+            self.holding = False
+            if self.held:
+                data, self.held = self.held, b""
+                self._write_all(data)
+
+        def _write_all(self, data: bytes) -> None:
             fd, done = self.ser.fileno(), 0
             while done < len(data):
                 try:
                     done += os.write(fd, data[done:])
                 except BlockingIOError:
                     select.select([], [fd], [], 0.01)
-            return done
 
     TunedPort.__name__ = f"Tuned{base.__name__}"
     _CACHE[base] = TunedPort

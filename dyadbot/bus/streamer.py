@@ -23,6 +23,7 @@ from dyadbot.bus.limiter import Limiter
 from dyadbot.bus.profile import min_jerk, min_jerk_duration
 from dyadbot.bus.stop import HOLD, REST, StopControl
 from dyadbot.bus.telemetry import TickStats
+from dyadbot.bus.timerslack import tighten_timer_slack
 
 
 @dataclass(frozen=True)
@@ -168,6 +169,7 @@ class RobotStreamer:
         res.trajectory_start = plan.start
         res.trajectory_ticks = len(plan.positions) - plan.start
         self.total_s = len(plan.positions) * clock.dt
+        tighten_timer_slack()
         try:
             self._loop(clock, plan, q_start)
         except BusLost as e:
@@ -191,12 +193,21 @@ class RobotStreamer:
         last_ok = time.monotonic()
         faulted = False
         health_k = 0
+        ahead = None  # (tick, limiter state before it, command): the next tick's command, early
         k = 0
+
+        def step_ahead() -> None:
+            nonlocal ahead
+            nxt = k + 1
+            if stop_mode is None and self.control.mode is None and nxt < len(plan.positions):
+                state = self.limiter.state()
+                ahead = (nxt, state, self.limiter.step(plan.positions[nxt], plan.velocities[nxt]))
         while True:
             k_run, t_start = clock.wait(k)
             late = t_start - clock.deadline(k)
             if k_run > k:
-                self.stats.missed += k_run - k  # skipped
+                self.stats.missed += k_run - k
+                self.stats.skipped += k_run - k
             elif late > 0.5 * clock.dt:
                 self.stats.missed += 1  # ran, but more than half a period late
             k = k_run
@@ -205,6 +216,10 @@ class RobotStreamer:
 
             # what to aim at
             wanted = self.control.mode if not faulted else HOLD
+            early = ahead if ahead is not None and ahead[0] == k and stop_mode is None and wanted is None else None
+            if ahead is not None and early is None:
+                self.limiter.restore(ahead[1])  # the early command is void: undo its step
+            ahead = None
             if stop_mode is None and wanted is None and k >= len(plan.positions):
                 res.completed = True
                 wanted = REST
@@ -222,22 +237,23 @@ class RobotStreamer:
             else:  # the stop move is over: hold its last point
                 target, velocity = stop_pos[-1], None
 
-            cmd = self.limiter.step(target, velocity)
-            bus.sync_write("goal_position", self.jm.to_ticks(cmd))
+            # the early command was computed last tick while the replies were on the wire
+            cmd = early[2] if early is not None else self.limiter.step(target, velocity)
+            # held back when a read follows, so that goals and read request leave together
+            bus.sync_write("goal_position", self.jm.to_ticks(cmd), hold=not faulted)
             if s.keep_commands:
                 res.commands.append(cmd)
             res.ticks += 1
 
             if stop_mode is not None and k - stop_k0 >= len(stop_pos) - 1 and self.limiter.at_rest:
-                if stop_mode == HOLD:
-                    return
                 if settle_until is None:
                     settle_until = time.monotonic() + s.settle_s
-                if time.monotonic() >= settle_until or self._settled(stop_pos[-1]):
+                if stop_mode == HOLD or time.monotonic() >= settle_until or self._settled(stop_pos[-1]):
+                    bus.flush()
                     return
 
             if not faulted:
-                if self._read_present(clock, k):
+                if self._read_present(clock, k, step_ahead):
                     last_ok = time.monotonic()
                 elif time.monotonic() - last_ok > s.fault_after_s:
                     faulted = True
@@ -274,13 +290,14 @@ class RobotStreamer:
             return False
         return bool(np.max(np.abs(self.jm.to_radians(self.present_ticks) - rest)) < self.settings.settle_tol)
 
-    def _read_present(self, clock: DeadlineClock, k: int) -> bool:
-        """One sync read, retried while the tick still has time; updates telemetry."""
+    def _read_present(self, clock: DeadlineClock, k: int, while_waiting=None) -> bool:
+        """One sync read, retried while the tick still has time; updates telemetry.
+        `while_waiting` runs once while the first read's replies are on the wire."""
         bus = self.bus
         budget_end = clock.deadline(k + 1)
         attempt = 0
         while True:
-            r = bus.sync_read("present_position", self.ids)
+            r = bus.sync_read("present_position", self.ids, while_waiting if attempt == 0 else None)
             if r is not None:
                 self.present_ticks = r
                 self._flagged = [i for i, e in bus.last_errors.items()

@@ -21,6 +21,7 @@ class TickStats:
     errors: array = field(default_factory=lambda: array("d"))  # max |commanded − present| per read, rad
     lateness: array = field(default_factory=lambda: array("d"))  # tick start − its deadline, s
     missed: int = 0  # ticks skipped, or started more than half a period late
+    skipped: int = 0  # ticks dropped because the loop fell more than two periods behind
     reads_failed: int = 0
     read_retries: int = 0
 
@@ -42,6 +43,7 @@ class TickStats:
             "jitter_max_ms": round(float(jitter.max()) if len(jitter) else 0.0, 4),
             "lateness_p99_ms": round(_pct(late, 99), 4),
             "missed_deadlines": self.missed,
+            "skipped_ticks": self.skipped,
             "reads_failed": self.reads_failed,
             "read_retries": self.read_retries,
             "error_p50_rad": round(_pct(errors, 50), 5),
