@@ -262,3 +262,19 @@ def test_a_servo_with_a_standing_alarm_is_refused(dxl_traj, capsys):
         assert main(["play", str(dxl_traj), "--port", f"desk-dxl={emus['desk-dxl'].path}", "--force"]) == 2
         assert all(not s.logs.goals and not s.torque for s in emus["desk-dxl"].servos.values())
     assert "servo 4 (head_roll) of desk-dxl reports overload from before" in _one_error_line(capsys)
+
+
+def test_play_on_ports_takes_replay_arguments():
+    """`dyadbot replay ... --port` hands its own argparse namespace to play_on_ports."""
+    import argparse
+
+    from dyadbot.cli.bus_commands import play_on_ports
+
+    traj = gentle_trajectory(robots(), seconds=0.4)
+    args = argparse.Namespace(rate="30", force=False, json=False, quiet=True)  # replay's --rate is the trajectory's
+    with emulators(robots()) as emus:
+        specs = [f"{n}={e.path}" for n, e in emus.items()]
+        assert play_on_ports(traj, specs, args) == 0
+        for name, emu in emus.items():
+            assert len(goal_ticks(emu, load_robot(name))) > 40  # 100 Hz control, not 30
+            assert not any(torque_states(emu).values())
