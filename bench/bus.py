@@ -36,6 +36,7 @@ from dyadbot.robot import load_robot
 from dyadbot.trajectory import RobotTrack, Trajectory
 
 ROBOTS = ("desk-dxl", "desk-sts")
+REALTIME = False  # --realtime: control threads at SCHED_FIFO (as `dyadbot play --realtime`)
 
 
 def sine_trajectory(robots, seconds: float, fps: float = 100.0) -> Trajectory:
@@ -54,8 +55,9 @@ def sine_trajectory(robots, seconds: float, fps: float = 100.0) -> Trajectory:
 
 
 def start_emulator(name: str) -> tuple[subprocess.Popen, str]:
-    proc = subprocess.Popen([sys.executable, "-m", "dyadbot.cli.main", "emulate", "--robot", name,
-                             "--wire-timing"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    cmd = [sys.executable, "-m", "dyadbot.cli.main", "emulate", "--robot", name, "--wire-timing"]
+    proc = subprocess.Popen(cmd + (["--realtime"] if REALTIME else []), stdout=subprocess.PIPE,
+                            stderr=subprocess.DEVNULL, text=True)
     path = proc.stdout.readline().strip()
     if not path:
         raise SystemExit(f"the emulator for {name} did not start")
@@ -72,8 +74,8 @@ def process_cpu_s(pid: int) -> float:
 def play_both(robots, ports, rates: dict[str, float], seconds: float) -> tuple[dict, float, float]:
     """Both robots in one run (shared start, each bus at its own rate); returns telemetry per
     robot, wall seconds and CPU seconds of this process."""
-    opts = PlayOptions(settings=StreamSettings(min_move_s=0.3), rates=rates, status=False,
-                       handle_signals=False)
+    opts = PlayOptions(settings=StreamSettings(min_move_s=0.3, realtime=REALTIME), rates=rates,
+                       status=False, handle_signals=False)
     wall0, cpu0 = time.monotonic(), time.process_time()
     rep = play_trajectory(sine_trajectory(robots, seconds), ports, robots, opts)
     wall, cpu = time.monotonic() - wall0, time.process_time() - cpu0
@@ -84,7 +86,10 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--sweep-seconds", type=float, default=3.0)
+    ap.add_argument("--realtime", action="store_true", help="control threads at real-time priority")
     args = ap.parse_args()
+    global REALTIME
+    REALTIME = args.realtime
 
     robots = [load_robot(n) for n in ROBOTS]
     procs, ports = [], {}
@@ -94,7 +99,8 @@ def main() -> None:
         ports[r.name] = path
     try:
         print(f"bus streaming bench — {os.cpu_count()} CPU(s), load average before start "
-              f"{os.getloadavg()[0]:.2f}, emulators with 1 Mbps wire timing, both buses at once\n")
+              f"{os.getloadavg()[0]:.2f}, emulators with 1 Mbps wire timing, both buses at once, "
+              f"control threads {'SCHED_FIFO' if REALTIME else 'normal priority'}\n")
         emu_cpu0 = sum(process_cpu_s(p.pid) for p in procs)
         res, wall, cpu = play_both(robots, ports, {r.name: 100.0 for r in robots}, args.seconds)
         emu_cpu = sum(process_cpu_s(p.pid) for p in procs) - emu_cpu0

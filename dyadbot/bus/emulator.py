@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 from dyadbot.bus import frames_dynamixel, frames_feetech
 from dyadbot.bus.emulated_servo import VirtualServo
-from dyadbot.bus.timerslack import tighten_timer_slack
+from dyadbot.bus.timerslack import request_realtime, tighten_timer_slack
 from dyadbot.bus.vendor import Vendor, vendor_for
 
 TCGETS2 = 0x802C542A  # Linux ioctl: termios2 with the actual baud rate
@@ -72,11 +72,12 @@ def port_baudrate(fd: int) -> int:
 
 class BusEmulator:
     def __init__(self, protocol: str, servos: Iterable[VirtualServo], *, wire_timing: bool = False,
-                 faults: FaultPlan | None = None):
+                 faults: FaultPlan | None = None, realtime: bool = False):
         self.vendor: Vendor = vendor_for(protocol)
         self.frames = frames_dynamixel if protocol == "dynamixel2" else frames_feetech
         self.servos: dict[int, VirtualServo] = {s.id: s for s in servos}
         self.wire_timing = wire_timing
+        self.realtime = realtime  # serve at SCHED_FIFO, as hardware answers regardless of host load
         self.faults = faults or FaultPlan()
         self.stats = EmulatorStats()
         self._rng = random.Random(self.faults.seed)
@@ -97,7 +98,8 @@ class BusEmulator:
     @classmethod
     def for_robot(cls, robot, *, positions: Mapping[str, float] | None = None, wire_timing: bool = False,
                   faults: FaultPlan | None = None, missing_ids: Iterable[int] = (),
-                  model_number: int | None = None, baudrate: int | None = None) -> BusEmulator:
+                  model_number: int | None = None, baudrate: int | None = None,
+                  realtime: bool = False) -> BusEmulator:
         """An emulator with one virtual servo per joint of a RobotDescription.
 
         `positions` (radians by joint name, default the rest pose) uses robot.toml's zero
@@ -113,7 +115,7 @@ class BusEmulator:
                 vendor, j.id, robot.servo.model_number if model_number is None else model_number,
                 baudrate=baudrate or robot.bus.baudrate, position=j.to_ticks(q, robot.servo.ticks_per_rev),
                 top_speed=robot.servo.no_load_speed))
-        return cls(robot.bus.protocol, servos, wire_timing=wire_timing, faults=faults)
+        return cls(robot.bus.protocol, servos, wire_timing=wire_timing, faults=faults, realtime=realtime)
 
     def servo(self, servo_id: int) -> VirtualServo:
         return self.servos[servo_id]
@@ -172,6 +174,8 @@ class BusEmulator:
 
     def _serve(self) -> None:
         tighten_timer_slack()
+        if self.realtime:
+            request_realtime(20)
         while self._running:
             if self._vanish:
                 self._close_fds()

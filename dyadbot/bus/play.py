@@ -162,6 +162,7 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
         finally:
             for rb in opened:
                 rb.close()
+    warnings += sorted({w for st in streamers for w in st.result.warnings})
     report = PlayReport({st.name: st.result for st in streamers}, interrupted=control.interrupted,
                         stop_reason=control.reason, fault=control.first_fault, warnings=warnings)
     errors = [st.result.error for st in streamers if st.result.error is not None]
@@ -182,7 +183,7 @@ def _run_threads(streamers: list[RobotStreamer], plans: dict[str, Plan], starts:
     writer = TelemetryWriter(opts.telemetry_path) if opts.telemetry_path else None
     total = max(len(plans[st.name].positions) * st.settings.dt for st in streamers)
     old_interval = sys.getswitchinterval()
-    sys.setswitchinterval(min(old_interval, 0.001))  # hand the GIL over quickly between buses
+    sys.setswitchinterval(min(old_interval, 0.0002))  # hand the GIL over quickly between the buses
     for th in threads:
         th.start()
     next_report = time.monotonic() + opts.telemetry_every_s

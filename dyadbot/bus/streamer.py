@@ -23,7 +23,7 @@ from dyadbot.bus.limiter import Limiter
 from dyadbot.bus.profile import min_jerk, min_jerk_duration
 from dyadbot.bus.stop import HOLD, REST, StopControl
 from dyadbot.bus.telemetry import TickStats
-from dyadbot.bus.timerslack import tighten_timer_slack
+from dyadbot.bus.timerslack import request_realtime, tighten_timer_slack
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,7 @@ class StreamSettings:
     max_step: float | None = None  # rad per tick; default max_velocity / rate
     keep_commands: bool = False  # keep every commanded position in the result (tests)
     skip_missed: bool = True  # a loop that falls behind skips ticks; False runs every tick, late
+    realtime: bool = False  # ask for SCHED_FIFO for the control threads (root / CAP_SYS_NICE)
 
     @property
     def dt(self) -> float:
@@ -81,6 +82,7 @@ class RobotResult:
     telemetry: dict = field(default_factory=dict)
     bus: dict = field(default_factory=dict)
     error: BaseException | None = None
+    warnings: list[str] = field(default_factory=list)
 
 
 class RobotStreamer:
@@ -170,6 +172,8 @@ class RobotStreamer:
         res.trajectory_ticks = len(plan.positions) - plan.start
         self.total_s = len(plan.positions) * clock.dt
         tighten_timer_slack()
+        if self.settings.realtime and not request_realtime():
+            self.result.warnings.append("no real-time priority granted (needs root or CAP_SYS_NICE)")
         try:
             self._loop(clock, plan, q_start)
         except BusLost as e:

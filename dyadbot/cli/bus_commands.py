@@ -107,7 +107,7 @@ def _settings(args):
     from dyadbot.bus.streamer import StreamSettings
 
     rate = _number(getattr(args, "control_rate", 100.0), "--control-rate", 1.0, 1000.0)
-    return StreamSettings(rate_hz=rate)
+    return StreamSettings(rate_hz=rate, realtime=bool(getattr(args, "realtime", False)))
 
 
 def _check(traj) -> None:
@@ -308,7 +308,7 @@ def cmd_emulate(args) -> int:
                        late_rate=_number(args.late, "--late", 0, 1), seed=args.seed)
     missing = _ids(args.missing) if args.missing else []
     emu = BusEmulator.for_robot(robot, wire_timing=args.wire_timing, faults=faults, missing_ids=missing,
-                                model_number=args.model, baudrate=args.baud)
+                                model_number=args.model, baudrate=args.baud, realtime=args.realtime)
     stop = threading.Event()
     old = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     emu.start()
@@ -378,6 +378,8 @@ def register(sub) -> None:
     p.add_argument("--telemetry", help="write telemetry as JSON lines to this file")
     p.add_argument("--no-stop-other", action="store_true",
                    help="a fault on one robot stops only that robot (default: both)")
+    p.add_argument("--realtime", action="store_true",
+                   help="run the control threads at real-time priority (needs root or CAP_SYS_NICE)")
     p.add_argument("--quiet", action="store_true", help="no status line and summary")
     _bus_args(p)
 
@@ -402,3 +404,4 @@ def register(sub) -> None:
     p.add_argument("--model", type=int, default=None, help="model number the servos report")
     p.add_argument("--baud", type=int, default=None, help="baud rate of the servos (default robot.toml)")
     p.add_argument("--duration", type=float, default=None, help="serve for this many seconds (default: until Ctrl-C)")
+    p.add_argument("--realtime", action="store_true", help="serve at real-time priority (root / CAP_SYS_NICE)")
