@@ -114,3 +114,23 @@ def test_bad_exports_leave_nothing_behind(runs, tmp_path):
     (tmp_path / "taken" / "notes.txt").write_text("mine")
     with pytest.raises(InputError, match="not a model folder"):
         export_model_dir([runs / "face"], tmp_path / "taken")
+
+
+def test_code_parity_allows_near_ties_only(tmp_path):
+    """Codes whose distances tie to float rounding may go either way; a real miss may not."""
+    from dyadbot.training.export import VQEncoderGraph, code_mismatches, export_onnx
+    from dyadbot.training.vqvae import MotionVQVAE
+
+    cfg = load_config("tiny")
+    vq = MotionVQVAE(12, cfg.vq).eval()
+    rng = np.random.default_rng(0)
+    with torch.no_grad():  # every code the same up to 1e-9: every latent is a near-tie
+        vq.quantizer.codebook.copy_(torch.ones(cfg.vq.codebook_size, cfg.vq.code_dim)
+                                    + 1e-9 * torch.randn(cfg.vq.codebook_size, cfg.vq.code_dim))
+    motion = rng.normal(size=(2, 32, 12)).astype(np.float32)
+    path = export_onnx(VQEncoderGraph(vq), (torch.from_numpy(motion),), tmp_path / "e.onnx",
+                       ["motion"], ["indices"], {"motion": {0: "b", 1: "t"}})
+    assert code_mismatches(path, vq, motion) == 0
+    with torch.no_grad():  # now the codes are far apart, and a changed codebook is caught
+        vq.quantizer.codebook.copy_(torch.randn(cfg.vq.codebook_size, cfg.vq.code_dim) * 3)
+    assert code_mismatches(path, vq, motion) > 0

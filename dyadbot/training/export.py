@@ -7,8 +7,8 @@ Graphs (all float32, dynamic batch and time):
     face_regressor.onnx       features (B, T, F) normalised content features, identity (B,)
                               int64 → face (B, T, 6 + n_expr)
 Each graph is run in onnxruntime against torch on random inputs right after export; the
-largest difference is stored in the manifest, and one above 1e-4 (or any differing code
-index) stops the export. `int8=True` then quantises every graph's weights with
+largest difference is stored in the manifest, and one above 1e-4 (or a differing code
+index that is not a near-tie of two codes) stops the export. `int8=True` then quantises every graph's weights with
 onnxruntime.quantization.quantize_dynamic (the manifest records its error against torch).
 Transformer checkpoints are exported by `dyadbot.training.export_transformer.export(ckpt,
 out_dir) -> ExportPart`, found by the checkpoint kind. The folder is assembled beside the
@@ -133,9 +133,25 @@ def quantize_int8(path: Path) -> None:
     tmp.replace(path)
 
 
+def code_mismatches(path: Path, vq, motion: np.ndarray, tol: float = PARITY_TOL) -> float:
+    """Codes onnxruntime picks differently from torch, not counting near-ties (the two codes'
+    squared distances to the latent within `tol` relative): float rounding may pick either."""
+    got = run_ort(path, {"motion": motion})[0].reshape(-1)
+    with torch.no_grad():
+        z = vq.latents(torch.from_numpy(motion))
+        d = vq.quantizer.distances(z.reshape(-1, z.shape[-1])).double().numpy()
+    want = d.argmin(axis=1)
+    if got.shape != want.shape:
+        return float("inf")
+    rows = np.arange(d.shape[0])
+    gap = d[rows, got] - d[rows, want]
+    return float(np.count_nonzero(gap > tol * (1.0 + np.abs(d[rows, want]))))
+
+
 def _checked(info: GraphInfo, module: nn.Module, inputs: dict[str, np.ndarray],
-             folder: Path) -> GraphInfo:
-    err = max_abs_diff(folder / info.file, module, inputs)
+             folder: Path, measure: Callable[[Path], float] | None = None) -> GraphInfo:
+    path = folder / info.file
+    err = measure(path) if measure else max_abs_diff(path, module, inputs)
     if not err <= PARITY_TOL:
         raise RuntimeError(f"{info.file}: onnxruntime differs from torch by {err:g} "
                            f"(limit {PARITY_TOL:g}); this is a bug in the export")
@@ -164,7 +180,7 @@ class VQDecoderGraph(nn.Module):
 
 
 def export_vqvae(c: ck.Checkpoint, out: Path) -> ExportPart:
-    from dyadbot.training.train_vqvae import load_vqvae
+    from dyadbot.training.train_vqvae import codebook_fingerprint, load_vqvae
 
     vq, _ = load_vqvae(c.path)
     name, dim, window = c.meta["stream"], int(c.meta["dim"]), vq.cfg.window
@@ -184,13 +200,15 @@ def export_vqvae(c: ck.Checkpoint, out: Path) -> ExportPart:
                 {"motion": {0: "batch", 1: "frames"}, "indices": {0: "batch", 1: "steps"}})
     export_onnx(dec_m, (torch.from_numpy(indices),), out / dec.file, ["indices"], ["motion"],
                 {"indices": {0: "batch", 1: "steps"}, "motion": {0: "batch", 1: "frames"}})
-    graphs = [_checked(enc, enc_m, {"motion": motion}, out),
+    graphs = [_checked(enc, enc_m, {"motion": motion}, out,
+                       lambda p: code_mismatches(p, vq, motion)),
               _checked(dec, dec_m, {"indices": indices}, out)]
     section = {"streams": {name: {
         "role": c.meta["role"], "part": c.meta["part"], "dim": dim,
         "layout": part_layout(c.meta["part"], int(c.meta["n_expr"])),
-        "codebook_size": vq.cfg.codebook_size, "encoder": enc.name, "decoder": dec.name}}}
-    checks = [lambda f: {enc.name: max_abs_diff(f / enc.file, enc_m, {"motion": motion})},
+        "codebook_size": vq.cfg.codebook_size, "encoder": enc.name, "decoder": dec.name,
+        "codebook_fingerprint": codebook_fingerprint(vq)}}}
+    checks = [lambda f: {enc.name: code_mismatches(f / enc.file, vq, motion)},
               lambda f: {dec.name: max_abs_diff(f / dec.file, dec_m, {"indices": indices})}]
     return ExportPart("vqvae", graphs, section, c.meta, c.metrics or {}, checks)
 
@@ -293,6 +311,19 @@ def export_model_dir(checkpoints: Sequence[str | Path], out_dir: str | Path,
     return manifest
 
 
+def _check_transformer_codes(tf: ck.Checkpoint, streams: dict) -> None:
+    """The transformer's tokens must be the codes of the VQ-VAEs exported with it."""
+    for name, used in (tf.meta.get("vq") or {}).items():
+        if name not in streams:
+            raise InputError(f"{tf.path}: the transformer needs the {name} VQ-VAE; add its run "
+                             f"({used.get('run') if isinstance(used, dict) else used})")
+        want = used.get("codebook") if isinstance(used, dict) else None
+        if want and streams[name].get("codebook_fingerprint") != want:
+            raise InputError(f"{tf.path}: the transformer was trained on the codes of the {name} "
+                             f"VQ-VAE in {used.get('run')}, not on the one given; export the VQ "
+                             "runs it was trained with")
+
+
 def build_manifest(loaded: Sequence[ck.Checkpoint], parts: Sequence[ExportPart]) -> Manifest:
     """Merge the parts into one manifest, checking that the checkpoints belong together."""
     def same(key: str, values: list, what: str):
@@ -328,5 +359,8 @@ def build_manifest(loaded: Sequence[ck.Checkpoint], parts: Sequence[ExportPart])
         training["data"][name] = c.meta.get("data", {})
         training["metrics"][name] = part.metrics
     m.codebook_sizes = {s: int(v["codebook_size"]) for s, v in m.streams.items()}
+    tf = next((c for c in loaded if c.kind == "transformer"), None)
+    if tf is not None:
+        _check_transformer_codes(tf, m.streams)
     m.training = training
     return m

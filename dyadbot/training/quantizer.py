@@ -45,11 +45,14 @@ class EMAQuantizer(nn.Module):
         self.register_buffer("total_resets", torch.zeros((), dtype=torch.long))
         self.register_buffer("initialised", torch.zeros((), dtype=torch.bool))
 
+    def distances(self, flat: torch.Tensor) -> torch.Tensor:
+        """(M, K) squared distances of each row of (M, C) to every code."""
+        return (flat.pow(2).sum(1, keepdim=True) - 2 * flat @ self.codebook.t()
+                + self.codebook.pow(2).sum(1)[None, :])
+
     def nearest(self, flat: torch.Tensor) -> torch.Tensor:
         """Index of the nearest code for each row of (M, C)."""
-        d = (flat.pow(2).sum(1, keepdim=True) - 2 * flat @ self.codebook.t()
-             + self.codebook.pow(2).sum(1)[None, :])
-        return d.argmin(dim=1)
+        return self.distances(flat).argmin(dim=1)
 
     def lookup(self, indices: torch.Tensor) -> torch.Tensor:
         """(B, N) indices → (B, C, N) code vectors."""

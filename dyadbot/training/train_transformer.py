@@ -39,6 +39,7 @@ from dyadbot.training.encoders import ConditionConfig
 from dyadbot.training.loop import LoopSettings, StepResult, TrainResult, TrainTask, train
 from dyadbot.training.parts import TOKEN_ORDER, stream
 from dyadbot.training.sources import Clip
+from dyadbot.training.train_vqvae import codebook_fingerprint
 from dyadbot.training.transformer import ChainConfig, ChainGenerator, stream_loss
 
 KIND = "transformer"
@@ -237,7 +238,8 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
             "feature_stats": stats.to_dict(),
             "feature_config": (feature_config or FeatureConfig()).to_dict(),
             "identities": list(ids.names),
-            "vq": {s: str(p) for s, p in vq_paths.items()},
+            "vq": {s: {"run": str(vq_paths[s]), "codebook": codebook_fingerprint(vqs[s])}
+                   for s in TOKEN_ORDER},
             "data": {**data_description(clips, data_note), "train_pairings": len(train_data),
                      "val_pairings": len(val_data), "val_clips": list(split.val_clips)}}
     return token_task(mcfg, cfg.transformer.optim, train_data, val_data, meta)

@@ -89,6 +89,14 @@ def run(cfg: TrainConfig, clips: Sequence[Clip], stream_name: str, run_dir: Path
     return train(vqvae_task(cfg, clips, stream_name, data_note), run_dir, settings, resume)
 
 
+def codebook_fingerprint(model: MotionVQVAE) -> str:
+    """A short hash of the codebook: which codes a transformer was trained on."""
+    import hashlib
+
+    data = model.quantizer.codebook.detach().cpu().contiguous().numpy().tobytes()
+    return hashlib.sha1(data).hexdigest()[:16]
+
+
 def load_vqvae(path: str | Path, device: str = "cpu") -> tuple[MotionVQVAE, ck.Checkpoint]:
     """A trained VQ-VAE (eval mode) and its checkpoint, from a file or a run folder."""
     c = ck.load(path, map_location=device)

@@ -90,11 +90,15 @@ class MotionVQVAE(nn.Module):
         self.quantizer = EMAQuantizer(cfg.codebook_size, cfg.code_dim, cfg.decay, cfg.dead_after)
         self.decoder = MotionDecoder(dim, cfg)
 
+    def latents(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, D) raw features → (B, T / window, code_dim) encoder outputs."""
+        return self.encoder(((x - self.mean) / self.std).transpose(1, 2)).permute(0, 2, 1)
+
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, D) raw features → (B, T / window) code indices (T a multiple of window)."""
-        z = self.encoder(((x - self.mean) / self.std).transpose(1, 2))
-        b, c, n = z.shape
-        return self.quantizer.nearest(z.permute(0, 2, 1).reshape(-1, c)).reshape(b, n)
+        z = self.latents(x)
+        b, n, c = z.shape
+        return self.quantizer.nearest(z.reshape(-1, c)).reshape(b, n)
 
     def decode(self, indices: torch.Tensor) -> torch.Tensor:
         """(B, N) code indices → (B, N × window, D) raw features."""
