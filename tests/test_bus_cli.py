@@ -278,3 +278,31 @@ def test_play_on_ports_takes_replay_arguments():
         for name, emu in emus.items():
             assert len(goal_ticks(emu, load_robot(name))) > 40  # 100 Hz control, not 30
             assert not any(torque_states(emu).values())
+
+
+def test_sigterm_during_play_stops_softly_with_torque_off(tmp_path):
+    """A `kill` (SIGTERM) of a real `dyadbot play` process: it brakes, turns torque off and says so."""
+    robot = load_robot("desk-dxl")
+    traj = tmp_path / "long.npz"
+    gentle_trajectory([robot], seconds=6.0).save(traj)
+    with emulators([robot]) as emus:
+        emu = emus["desk-dxl"]
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "dyadbot.cli.main", "play", str(traj), "--port",
+             f"desk-dxl={emu.path}", "--force", "--quiet"],
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            deadline = threading.Event()
+            # wait until streaming has started (goals arrive), then terminate
+            for _ in range(200):
+                if any(len(s.logs.goals) > 20 for s in emu.servos.values()):
+                    break
+                deadline.wait(0.05)
+            proc.send_signal(signal.SIGTERM)
+            _, err = proc.communicate(timeout=20)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+        assert proc.returncode not in (0, None), err
+        assert "Traceback" not in err and "torque" in err
+        assert not any(torque_states(emu).values())
