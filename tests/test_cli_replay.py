@@ -151,3 +151,10 @@ def test_help_of_every_command_has_an_example(capsys):
     assert len(found) >= 6
     for name, parser in found:
         assert "Example:" in parser.format_help(), name
+
+
+def test_replay_to_a_missing_port_fails_before_any_work(capsys, tmp_path, motion_file):
+    code, out, err = run(capsys, "replay", motion_file, "-o", tmp_path / "t.npz",
+                         "--port", "desk-dxl=/dev/ttyNOPE", "--port", "desk-sts=/dev/ttyNOPE2")
+    assert code == 2 and "/dev/ttyNOPE" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "t.npz").exists() and out == ""

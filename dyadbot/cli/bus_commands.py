@@ -65,7 +65,7 @@ def _output_npz(path: str) -> Path:
     return p
 
 
-def _require_port(path: str) -> None:
+def require_port(path: str) -> None:
     from dyadbot.bus.errors import PortNotFoundError
 
     if not os.path.exists(path):
@@ -138,7 +138,7 @@ def play_on_ports(traj, port_specs: list[str] | None, args) -> int:
     if not ports:
         raise InputError("give one --port ROBOT=PATH per robot, e.g. --port desk-dxl=/dev/ttyUSB0")
     for path in ports.values():
-        _require_port(path)
+        require_port(path)
     quiet = bool(getattr(args, "quiet", False))
     telemetry = getattr(args, "telemetry", None)
     if telemetry:
@@ -181,7 +181,7 @@ def cmd_play(args) -> int:
         raise InputError("give one --port ROBOT=PATH per robot (e.g. --port desk-dxl=/dev/ttyUSB0), "
                          "or --dry-run to stream to emulated buses")
     for path in ports.values():
-        _require_port(path)
+        require_port(path)
     if not args.force:
         _check(traj)
     return play_on_ports(traj, args.port, args)
@@ -209,7 +209,7 @@ def cmd_scan(args) -> int:
     from dyadbot.bus.scan import scan_port
     from dyadbot.robot import PROTOCOLS
 
-    _require_port(args.port)
+    require_port(args.port)
     protocols = PROTOCOLS if args.protocol == "all" else (args.protocol,)
     bauds = [int(_number(b, "--baud", 1, 10_000_000)) for b in args.baud.split(",")] if args.baud else None
     ids = _ids(args.ids)
@@ -235,7 +235,7 @@ def cmd_calibrate(args) -> int:
 
     robot = load_robot(args.robot)
     out = Path(args.output) if args.output else calibration_path(robot.name)
-    _require_port(args.port)
+    require_port(args.port)
     rb = open_robot(robot, args.port, calibration=None)
     try:
         unconfirmed = torque_off_all(rb)
@@ -273,7 +273,7 @@ def cmd_record(args) -> int:
     out = _output_npz(args.output)
     fps = _number(args.fps, "--fps", 1.0, 1000.0)
     duration = _number(args.duration, "--duration", 0.05, 24 * 3600.0) if args.duration is not None else None
-    _require_port(args.port)
+    require_port(args.port)
     rb = open_robot(robot, args.port)
     show = sys.stderr.isatty() and not args.quiet
 

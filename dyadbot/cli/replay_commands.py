@@ -179,6 +179,11 @@ def cmd_replay(args) -> int:
     plot = _output(args.plot, (".png",), "plot")
     report_path = _output(args.report, (".json",), "report")
     size = _size(args.size)
+    if args.port:  # a wrong port is bad input: say so before any long work
+        from dyadbot.cli.bus_commands import parse_ports, require_port
+
+        for path in parse_ports(args.port, tuple(r.name for r in _robots(args.robots))).values():
+            require_port(path)
     motion, traj, summaries = _retarget(args)
     if not args.json:
         for s in summaries:
