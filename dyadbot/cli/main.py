@@ -21,6 +21,7 @@ COMMAND_MODULES = (
     "dyadbot.cli.bus_commands",
     "dyadbot.cli.corpus_commands",
     "dyadbot.cli.train_commands",
+    "dyadbot.cli.generate_commands",
 )
 
 EXIT_INPUT = 2

@@ -1,0 +1,160 @@
+"""Sub-commands that generate motion from conversation audio: `generate` and `run`."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from dyadbot.cli.common import command
+from dyadbot.errors import InputError
+
+DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "default"
+
+
+# --- shared steps --------------------------------------------------------------------------
+
+def _model_dir(arg: str | None) -> Path:
+    if arg:
+        return Path(arg)
+    if (DEFAULT_MODEL / "manifest.json").is_file():
+        return DEFAULT_MODEL
+    raise InputError(f"no default model is shipped yet ({DEFAULT_MODEL} is missing); train and "
+                     "export one as in docs/training.md (`dyadbot corpus synth` → `dyadbot train "
+                     "...` → `dyadbot export ... -o MODEL`) and pass --model MODEL")
+
+
+def _settings(args, model):
+    from dyadbot.generator import GenerationSettings, SamplingSettings, style_vector
+
+    sampling = SamplingSettings(float(args.temperature), int(args.top_k), int(args.seed))
+    style = style_vector(model, args.style_from) if args.style_from else None
+    return GenerationSettings(sampling=sampling, style=style)
+
+
+def _conversation(args):
+    from dyadbot.generator import load_conversation
+
+    if len(args.conversation) > 2:
+        raise InputError("give one conversation file (stereo or mono) or two mono files (A B)")
+    audio = args.conversation[0] if len(args.conversation) == 1 else args.conversation
+    return load_conversation(audio, turns=args.turns, words=(args.words_a, args.words_b))
+
+
+def _generate(args):
+    """Model + conversation → DyadMotion, with a progress bar on stderr."""
+    from tqdm import tqdm
+
+    from dyadbot.generator import generate, load_model
+
+    model = load_model(_model_dir(args.model))
+    conv = _conversation(args)
+    settings = _settings(args, model)
+    steps = -(-conv.n_frames // model.window)
+    with tqdm(total=steps, unit="step", desc="generate", disable=args.quiet, file=sys.stderr,
+              leave=False, delay=0.5) as bar:
+        def progress(done: int, total: int) -> None:
+            bar.update(done - bar.n)
+
+        motion = generate(model, conv, settings, progress=progress)
+    return conv, motion
+
+
+def _summary(conv, motion) -> str:
+    talk = ", ".join(f"{n} speaks {100 * motion.speaking[p].mean():.0f}%"
+                     for p, n in enumerate(motion.names))
+    return (f"{conv.source} ({conv.kind}): {motion.n_frames} frames at {motion.fps:g} fps "
+            f"({motion.duration:.2f} s), two people; {talk}")
+
+
+def _check_out(path: str | None, what: str = "motion") -> Path | None:
+    from dyadbot.cli.replay_commands import _output
+
+    return _output(path, (".npz",), what)
+
+
+# --- commands ------------------------------------------------------------------------------
+
+def cmd_generate(args) -> int:
+    out = _check_out(args.output)
+    conv, motion = _generate(args)
+    motion.save(out)
+    print(_summary(conv, motion))
+    print(f"wrote {out}")
+    return 0
+
+
+def cmd_run(args) -> int:
+    from dyadbot.cli.replay_commands import _output, _rate, _render, _robots, _run_check, _size
+    from retarget import retarget_motion
+
+    motion_out = _check_out(args.output)
+    traj_out = _check_out(args.trajectory, "trajectory")
+    video = _output(args.video, (".mp4",), "video")
+    report_path = _output(args.report, (".json",), "report")
+    size = _size(args.size)
+    robots = _robots(args.robots)
+    if len(robots) != 2:
+        raise InputError("--robots needs two robots, one per person")
+    rate = _rate(args.rate)
+    conv, motion = _generate(args)
+    print(_summary(conv, motion))
+    if motion_out:
+        motion.save(motion_out)
+        print(f"wrote {motion_out}")
+    traj, summaries = retarget_motion(motion, robots, rate=rate)
+    for s in summaries:
+        print(s.format())
+    if traj_out:
+        traj.save(traj_out)
+        print(f"wrote {traj_out}")
+    report = _run_check(traj, False, report_path)
+    _render(traj, video, None, motion, size=size, progress=not args.quiet)
+    if args.port:
+        if not report.passed and not args.force:
+            raise InputError("the MuJoCo check failed (see above); refusing to drive hardware. "
+                             "Fix the motion or pass --force if you are sure")
+        from dyadbot.cli.bus_commands import play_on_ports
+
+        return play_on_ports(traj, args.port, args)
+    return 0 if report.passed else 1
+
+
+# --- registration --------------------------------------------------------------------------
+
+def _generation_args(p) -> None:
+    p.add_argument("conversation", nargs="+", metavar="CONVERSATION",
+                   help="stereo wav (one person per channel), a mono wav, or two mono wavs A B")
+    p.add_argument("--model", help="model folder (default: dyadbot/models/default/)")
+    p.add_argument("--turns", help="speaker turns for a mono file: .rttm or .csv (start,end,speaker)")
+    p.add_argument("--words-a", help="word timings of person A (.TextGrid, .json, .tsv)")
+    p.add_argument("--words-b", help="word timings of person B")
+    p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    p.add_argument("--temperature", type=float, default=1.0,
+                   help="sampling temperature; 0 = greedy (default 1)")
+    p.add_argument("--top-k", type=int, default=0, help="sample from the k likeliest codes (0 = all)")
+    p.add_argument("--style-from", metavar="WAV",
+                   help="take the motion style (emotion) from another recording")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def register(sub) -> None:
+    p = command(sub, "generate", "Generate both people's SMPL-X motion from conversation audio.",
+                "dyadbot generate talk.wav -o talk_motion.npz --seed 1", cmd_generate)
+    _generation_args(p)
+    p.add_argument("-o", "--output", required=True, help="motion file to write (.npz, DyadMotion)")
+
+    p = command(sub, "run", "Conversation audio → generate → retarget → MuJoCo check → video "
+                "(→ hardware with --port).", "dyadbot run talk.wav --video talk.mp4", cmd_run)
+    _generation_args(p)
+    p.add_argument("-o", "--output", help="also save the generated motion (.npz)")
+    p.add_argument("--trajectory", help="also save the robot trajectory (.npz)")
+    p.add_argument("--video", help="render an MP4 of the robots with the generated people")
+    p.add_argument("--size", default="640x360", help="video size WxH (default 640x360)")
+    p.add_argument("--report", help="write the check report as JSON")
+    p.add_argument("--robots", default="desk-dxl,desk-sts",
+                   help="robot for person A,robot for person B (default desk-dxl,desk-sts)")
+    p.add_argument("--rate", default="100", help="control rate of the trajectory in Hz (default 100)")
+    p.add_argument("--port", action="append", metavar="ROBOT=PATH",
+                   help="stream to hardware after a passing check, e.g. desk-dxl=/dev/ttyUSB0 "
+                        "(repeatable)")
+    p.add_argument("--force", action="store_true", help="drive hardware even when the check fails")

@@ -1,0 +1,106 @@
+"""The chain sampler: the manifest's stage/slot schedule stepped through the KV cache in ONNX.
+
+Per window step t, for each stage, for each slot k: feed the slot's content token at position
+t·n_slots + k with step t's conditioning, then draw each of the slot's target streams from
+its slice of the logits (docs/chain-transformer.md). Consecutive slots whose content tokens
+are already known go into one call. The cache holds at most `block_steps` steps; when it is
+full a fresh cache is primed with the last `overlap` steps' tokens (one call per stage), and
+`reset(history)` primes one with given tokens, which is how role swaps carry history over.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dyadbot.generator.model import GeneratorModel, StageSpec
+from dyadbot.generator.sampling import SamplingSettings, draw
+from dyadbot.training.parts import TOKEN_ORDER
+
+N_STREAMS = len(TOKEN_ORDER)
+
+
+def call_groups(stage: StageSpec) -> list[list[int]]:
+    """Runs of consecutive slots that can be fed in one call (no slot needs a token that
+    another slot of the same run predicts)."""
+    groups: list[list[int]] = []
+    for k, slot in enumerate(stage.slots):
+        pending = {t for j in (groups[-1] if groups else []) for t in stage.slots[j].targets}
+        if groups and not (slot.lag == 0 and slot.content in pending):
+            groups[-1].append(k)
+        else:
+            groups.append([k])
+    return groups
+
+
+class ChainSampler:
+    """Samples one step of the five streams' codes at a time from per-step conditioning."""
+
+    def __init__(self, model: GeneratorModel, sampling: SamplingSettings, overlap: int):
+        self.model, self.spec, self.sampling = model, model.chain, sampling
+        self.rng = sampling.generator()
+        s = self.spec.block_steps
+        self.overlap = int(min(max(overlap, 0), s - 1))
+        self.codes = np.zeros((s, N_STREAMS), np.int64)  # codes of the steps in the cache
+        self.cond = np.zeros((s, self.spec.d_model), np.float32)
+        self.n = 0
+        self.groups = [call_groups(st) for st in self.spec.stages]
+        self.offsets = np.asarray(self.spec.offsets, np.int64)
+        self.caches = [self._empty() for _ in self.spec.stages]
+
+    def _empty(self) -> tuple[np.ndarray, np.ndarray]:
+        c = self.spec
+        z = np.zeros((c.n_layers, 1, c.n_heads, 0, c.head_dim), np.float32)
+        return z, z.copy()
+
+    def _token(self, stage: StageSpec, t: int, k: int, current: np.ndarray) -> int:
+        slot = stage.slots[k]
+        if slot.lag:
+            if t == 0:
+                return self.spec.bos_id
+            return int(self.codes[t - 1, slot.content] + self.offsets[slot.content])
+        code = current[slot.content]
+        if code < 0:
+            raise RuntimeError(f"stage {stage.name}: slot {k} needs a code not sampled yet")
+        return int(code + self.offsets[slot.content])
+
+    def _call(self, i: int, tokens: list[int], position: int, cond: np.ndarray) -> np.ndarray:
+        pk, pv = self.caches[i]
+        logits, pk, pv = self.model.run(self.spec.stages[i].graph, {
+            "tokens": np.asarray([tokens], np.int64), "position": np.array(position, np.int64),
+            "cond": np.ascontiguousarray(cond[None], np.float32), "past_keys": pk,
+            "past_values": pv})
+        self.caches[i] = (pk, pv)
+        return logits[0]
+
+    def reset(self, codes: np.ndarray | None = None, cond: np.ndarray | None = None) -> None:
+        """A fresh cache, primed with (H, 5) known codes and their (H, d) conditioning."""
+        self.caches = [self._empty() for _ in self.spec.stages]
+        self.n = 0
+        if codes is None or len(codes) == 0:
+            return
+        h = len(codes)
+        self.codes[:h], self.cond[:h] = codes, cond
+        for i, st in enumerate(self.spec.stages):
+            toks = [self._token(st, t, k, self.codes[t]) for t in range(h) for k in range(st.n_slots)]
+            self._call(i, toks, 0, np.repeat(self.cond[:h], st.n_slots, axis=0))
+        self.n = h
+
+    def step(self, cond: np.ndarray) -> np.ndarray:
+        """Sample the next step's (5,) codes (TOKEN_ORDER) given its (d,) conditioning."""
+        if self.n == self.spec.block_steps:
+            keep = self.n - self.overlap
+            self.reset(self.codes[keep:].copy(), self.cond[keep:].copy())
+        t = self.n
+        current = np.full(N_STREAMS, -1, np.int64)
+        for i, st in enumerate(self.spec.stages):
+            for group in self.groups[i]:
+                toks = [self._token(st, t, k, current) for k in group]
+                logits = self._call(i, toks, t * st.n_slots + group[0],
+                                    np.repeat(cond[None], len(group), axis=0))
+                for j, k in enumerate(group):
+                    for s in st.slots[k].targets:
+                        off, size = self.spec.offsets[s], self.spec.sizes[s]
+                        current[s] = draw(logits[j, off:off + size], self.sampling, self.rng)
+        self.codes[t], self.cond[t] = current, cond
+        self.n += 1
+        return current

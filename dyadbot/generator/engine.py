@@ -1,0 +1,377 @@
+"""The incremental generator: features and speaking flags in, both people's motion frames out.
+
+Offline generation and streaming run this same object (offline pushes everything and calls
+`finish`), and every graph is run on windows that either hold a frame's whole receptive
+field or end where the conversation or a role segment really ends, so the frames it emits
+do not depend on how the input was chunked.
+
+Per window step t (4 frames): the speaker is `roles[t]` (RoleTracker over the flags); the
+conditioning of t is the audio/style encoders over the speaker's normalised features
+(computed for both role assignments at once, batch 2); the chain sampler draws the five
+codes. Each person's motion is a list of role segments: while speaking, body and hands come
+from the speaker VQ decoders and the face from the face regressor; while listening, body,
+hands and face from the listener VQ decoders. At a role swap at step t both people's last
+frames are re-encoded with the other role's VQ encoders; those codes seed the new segments
+(decoder context) and a fresh transformer cache (the last `history` steps), and the offset
+between the old motion and the new decoding at frame 4t−1 fades out over `fade_frames`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from dyadbot.generator.buffers import FrameBuffer
+from dyadbot.generator.chain import ChainSampler
+from dyadbot.generator.model import GeneratorModel
+from dyadbot.generator.roles import RoleTracker, step_flags
+from dyadbot.generator.sampling import SamplingSettings
+from dyadbot.training.parts import TOKEN_ORDER
+
+SB, SH, LB, LH, LF = range(len(TOKEN_ORDER))
+PARTS = ("body", "hands", "face")
+ROLE_STREAMS = {  # role → part → VQ stream (None: the face regressor)
+    "speaker": {"body": "speaker_body", "hands": "speaker_hands", "face": None},
+    "listener": {"body": "listener_body", "hands": "listener_hands", "face": "listener_face"},
+}
+SLOT_OF = {("speaker", "body"): SB, ("speaker", "hands"): SH, ("listener", "body"): LB,
+           ("listener", "hands"): LH, ("listener", "face"): LF}
+
+
+@dataclass(frozen=True)
+class GenerationSettings:
+    """How to generate; `None` sizes come from the model."""
+
+    sampling: SamplingSettings = field(default_factory=SamplingSettings)
+    overlap: int | None = None  # steps kept when the cache is full (default block_steps // 2)
+    history: int | None = None  # steps of re-encoded history at a role swap (default overlap)
+    fade_frames: int = 8
+    min_turn_steps: int = 4
+    style: np.ndarray | None = None  # (style_dim,) fixed style vector (emotion editing)
+    chunk_steps: int = 64  # most steps handled per graph call when much input is waiting
+
+
+@dataclass(frozen=True)
+class MotionWindow:
+    """Frames [start, start + n) of both people, as 6D part features and speaking flags."""
+
+    start: int
+    features: np.ndarray  # (2, n, body+hands+face) float32: 6D joints, then expressions
+    speaking: np.ndarray  # (2, n) bool
+    speaker: np.ndarray  # (n,) int: who holds the speaker role
+
+    @property
+    def n_frames(self) -> int:
+        return self.features.shape[1]
+
+
+@dataclass
+class Segment:
+    """A stretch of one person's motion in one role; codes start `hist` steps before `start`."""
+
+    role: str
+    start: int
+    hist: int
+    codes: dict[str, list[int]]
+    end: int | None = None
+    delta: np.ndarray | None = None  # fade offset at the start (None: no fade)
+
+    @property
+    def first(self) -> int:
+        return self.start - self.hist
+
+    @property
+    def known(self) -> int:
+        """First step whose codes are not known yet."""
+        return self.first + len(self.codes["body"])
+
+
+class Engine:
+    def __init__(self, model: GeneratorModel, settings: GenerationSettings | None = None,
+                 identities: tuple[int, int] = (0, 0),
+                 progress: Callable[[int], None] | None = None):
+        self.m, self.s = model, settings or GenerationSettings()
+        c = model.chain
+        self.w = model.window
+        self.overlap = c.block_steps // 2 if self.s.overlap is None else self.s.overlap
+        self.overlap = int(min(max(self.overlap, 1), c.block_steps - 1))
+        self.history = int(min(max(self.s.history or self.overlap, 1), c.block_steps - 1))
+        self.reach = max(model.decoder_reach.values())
+        self.hist_decode = max(self.history, self.reach + 1)
+        self.ids = identities
+        self.progress = progress
+        width = model.stats.mean.size
+        dims = model.stream_dims
+        self.spans = {"body": (0, dims["speaker_body"]),
+                      "hands": (dims["speaker_body"], dims["speaker_body"] + dims["speaker_hands"])}
+        end = self.spans["hands"][1]
+        self.spans["face"] = (end, end + dims["listener_face"])
+        self.width = self.spans["face"][1]
+        self.feats = [FrameBuffer((width,)) for _ in range(2)]
+        self.flags = FrameBuffer((2,), bool)
+        self.final = [FrameBuffer((self.width,)) for _ in range(2)]
+        self.tracker = RoleTracker(self.s.min_turn_steps)
+        self.roles: list[int] = []
+        self.cond: dict[int, np.ndarray] = {}
+        self.cond_next = 0
+        self.step_next = 0
+        self.sampler = ChainSampler(model, self.s.sampling, self.overlap)
+        self.segments: list[list[Segment]] = [[], []]
+        self.emitted = 0
+        self.flag_steps = 0  # steps whose flags went to the role tracker
+        self.finished = False
+        self.n_frames = 0  # real frames, known at finish
+        if self.s.style is not None:
+            st = np.asarray(self.s.style, np.float32).reshape(1, 1, -1)
+            if st.shape[2] != c.style_dim:
+                raise ValueError(f"style vector has {st.shape[2]} values, the model {c.style_dim}")
+            self.fixed_style = np.repeat(st, 2, axis=0)
+        else:
+            self.fixed_style = None
+
+    # --- input ---------------------------------------------------------------------------
+
+    def push(self, features: np.ndarray | None = None, flags: np.ndarray | None = None
+             ) -> list[MotionWindow]:
+        """(2, n, D) normalised features and/or (2, n) speaking flags → newly final windows."""
+        if self.finished:
+            raise RuntimeError("push after finish")
+        if features is not None and features.shape[1]:
+            for p in range(2):
+                self.feats[p].append(features[p])
+        if flags is not None and flags.shape[1]:
+            self.flags.append(np.asarray(flags, bool).T)
+        return self._advance()
+
+    def finish(self) -> list[MotionWindow]:
+        """No more input: pad to whole steps, decide the rest, emit every remaining frame."""
+        n = self.feats[0].end
+        if self.flags.end != n:
+            raise ValueError(f"{n} feature frames but {self.flags.end} flag frames")
+        if n < self.w:
+            raise ValueError("need at least one window step of input")
+        self.n_frames = n
+        pad = (-n) % self.w
+        if pad:
+            for p in range(2):
+                self.feats[p].append(np.repeat(self.feats[p].get(n - 1, n), pad, axis=0))
+            self.flags.append(np.repeat(self.flags.get(n - 1, n), pad, axis=0))
+        self.finished = True
+        return self._advance()
+
+    @property
+    def n_steps(self) -> int | None:
+        return self.feats[0].end // self.w if self.finished else None
+
+    # --- the loop ------------------------------------------------------------------------
+
+    def _advance(self) -> list[MotionWindow]:
+        out = []
+        while True:
+            moved = self._roles() | self._conditioning() | self._sample()
+            for p in range(2):
+                moved |= self._finalize(p)
+            win = self._emit()
+            if win is not None:
+                out.append(win)
+                moved = True
+            self._trim()
+            if not moved:
+                return out
+
+    def _roles(self) -> bool:
+        n = self.flags.end // self.w
+        if n <= self.flag_steps and not (self.finished and self.tracker.pending):
+            return False
+        steps = step_flags(self.flags.get(self.flag_steps * self.w, n * self.w).T, self.w)
+        self.flag_steps = n
+        before = len(self.roles)
+        self.roles.extend(self.tracker.push(steps, final=self.finished))
+        return len(self.roles) > before
+
+    def _conditioning(self) -> bool:
+        c, w = self.m.chain, self.w
+        have = self.feats[0].end
+        last = have // w if self.finished else (have - c.lookahead_frames) // w
+        t_a, t_b = self.cond_next, min(last, self.cond_next + self.s.chunk_steps)
+        if t_b <= t_a:
+            return False
+        ctx = max(-(-c.audio_context_frames // w), c.style_context_steps)
+        f_lo = max(0, (t_a - ctx) * w)
+        f_hi = have if self.finished else t_b * w + c.lookahead_frames
+        x = np.stack([self.feats[p].get(f_lo, f_hi) for p in range(2)])
+        x = np.pad(x, ((0, 0), (0, (-x.shape[1]) % w), (0, 0)))
+        if self.fixed_style is None:
+            style = self.m.run(self.m.manifest.transformer["graphs"]["style"],
+                               {"mel": np.ascontiguousarray(x[:, :, self.m.mel_columns])})[0]
+        else:
+            style = self.fixed_style
+        a, b = self.ids
+        cond = self.m.run(self.m.manifest.transformer["graphs"]["audio"], {
+            "features": np.ascontiguousarray(x[:, :, self.m.cond_columns]), "style": style,
+            "speaker_id": np.array([a, b], np.int64), "listener_id": np.array([b, a], np.int64)})[0]
+        s0 = f_lo // w
+        for t in range(t_a, t_b):
+            self.cond[t] = cond[:, t - s0]
+        self.cond_next = t_b
+        return True
+
+    def _sample(self) -> bool:
+        moved = False
+        limit = min(len(self.roles), self.cond_next)
+        while self.step_next < limit:
+            t = self.step_next
+            if t == 0:
+                self._start_segments(0, None)
+            elif self.roles[t] != self.roles[t - 1] and not self._swap(t):
+                return moved
+            sp = self.roles[t]
+            codes = self.sampler.step(self.cond[t][sp])
+            for p in range(2):
+                seg = self.segments[p][-1]
+                for part in PARTS:
+                    if ROLE_STREAMS[seg.role][part] is not None:
+                        seg.codes[part].append(int(codes[SLOT_OF[seg.role, part]]))
+            self.step_next += 1
+            moved = True
+            if self.progress:
+                self.progress(self.step_next)
+        if self.finished and self.step_next == self.n_steps:
+            for p in range(2):
+                if self.segments[p] and self.segments[p][-1].end is None:
+                    self.segments[p][-1].end = self.step_next
+                    moved = True
+        return moved
+
+    def _start_segments(self, t: int, hist: list[dict[str, np.ndarray]] | None) -> None:
+        sp = self.roles[t]
+        for p in range(2):
+            role = "speaker" if p == sp else "listener"
+            codes = {part: ([] if hist is None else [int(v) for v in hist[p][part]])
+                     for part in PARTS if ROLE_STREAMS[role][part] is not None}
+            h = 0 if hist is None else len(next(iter(hist[p].values())))
+            self.segments[p].append(Segment(role, t, h, codes))
+
+    def _swap(self, t: int) -> bool:
+        """Roles change at step t: re-encode both people's recent motion in the other role."""
+        w = self.w
+        for p in range(2):
+            self.segments[p][-1].end = t
+            self._finalize(p)
+        if min(self.final[p].end for p in range(2)) < t * w:
+            return False  # the old segments' last frames need more input
+        hd = min(self.hist_decode, t)
+        new_sp = self.roles[t]
+        hist = []
+        for p in range(2):
+            role = "speaker" if p == new_sp else "listener"
+            motion = self.final[p].get((t - hd) * w, t * w)
+            codes = {}
+            for part, stream in ROLE_STREAMS[role].items():
+                if stream is None:
+                    continue
+                a, b = self.spans[part]
+                codes[part] = self.m.run(self.m.encoder(stream), {
+                    "motion": np.ascontiguousarray(motion[None, :, a:b])})[0][0]
+            hist.append(codes)
+        self._start_segments(t, hist)
+        h = min(self.history, hd)
+        ctx = np.zeros((h, len(TOKEN_ORDER)), np.int64)
+        for p in range(2):
+            seg = self.segments[p][-1]
+            for part, v in seg.codes.items():
+                ctx[:, SLOT_OF[seg.role, part]] = v[hd - h:hd]
+        cond = np.stack([self.cond[s][new_sp] for s in range(t - h, t)])
+        self.sampler.reset(ctx, cond)
+        return True
+
+    # --- decoding ------------------------------------------------------------------------
+
+    def _decodable_end(self, p: int, seg: Segment) -> int:
+        """First frame of `seg` that cannot be final yet."""
+        w = self.w
+        if seg.end is not None:
+            end = seg.end * w
+        else:
+            end = max(seg.start * w, (seg.known - self.reach) * w)
+        if seg.role == "speaker" and not self.finished:
+            end = min(end, self.feats[p].end - self.m.face_reach)
+        return end
+
+    def _finalize(self, p: int) -> bool:
+        moved = False
+        while self.segments[p]:
+            done = self.final[p].end
+            seg = next((s for s in self.segments[p] if (s.end is None or s.end * self.w > done)),
+                       None)
+            if seg is None:
+                return moved
+            end = min(self._decodable_end(p, seg), done + self.s.chunk_steps * self.w)
+            if end <= done:
+                return moved
+            if seg.start > 0 and seg.delta is None and done == seg.start * self.w:
+                prev = self.final[p].get(done - 1, done)[0]
+                seg.delta = prev - self._raw(p, seg, done - 1, done)[0]
+            raw = self._raw(p, seg, done, end)
+            if seg.delta is not None:
+                f = np.arange(done, end) - seg.start * self.w
+                wgt = np.clip(1.0 - (f + 1) / (self.s.fade_frames + 1), 0.0, 1.0)
+                raw = raw + wgt[:, None] * seg.delta[None, :]
+            self.final[p].append(raw.astype(np.float32))
+            moved = True
+        return moved
+
+    def _raw(self, p: int, seg: Segment, fa: int, fb: int) -> np.ndarray:
+        """(fb − fa, width) decoded features of frames [fa, fb) of a segment, no fade."""
+        w = self.w
+        out = np.zeros((fb - fa, self.width), np.float32)
+        for part, stream in ROLE_STREAMS[seg.role].items():
+            a, b = self.spans[part]
+            if stream is None:
+                out[:, a:b] = self._face(p, fa, fb)
+                continue
+            r = self.m.decoder_reach[stream]
+            lo = max(fa // w - r, seg.first)
+            hi = min(-(-fb // w) + r, seg.end if seg.end is not None else seg.known)
+            codes = np.asarray(seg.codes[part][lo - seg.first:hi - seg.first], np.int64)[None]
+            y = self.m.run(self.m.decoder(stream), {"indices": codes})[0][0]
+            out[:, a:b] = y[fa - lo * w:fb - lo * w]
+        return out
+
+    def _face(self, p: int, fa: int, fb: int) -> np.ndarray:
+        r = self.m.face_reach
+        lo = max(0, fa - r)
+        hi = min(fb + r, self.feats[p].end)
+        x = self.feats[p].get(lo, hi)[:, self.m.face_columns]
+        y = self.m.run(self.m.face_graph, {"features": np.ascontiguousarray(x[None]),
+                                           "identity": np.zeros(1, np.int64)})[0][0]
+        return y[fa - lo:fb - lo]
+
+    # --- output --------------------------------------------------------------------------
+
+    def _emit(self) -> MotionWindow | None:
+        end = min(self.final[0].end, self.final[1].end, self.flags.end)
+        if self.finished:
+            end = min(end, self.n_frames)
+        if end <= self.emitted:
+            return None
+        a = self.emitted
+        feats = np.stack([self.final[p].get(a, end) for p in range(2)])
+        speaker = np.asarray(self.roles, np.int64)[np.arange(a, end) // self.w]
+        win = MotionWindow(a, feats, self.flags.get(a, end).T.copy(), speaker)
+        self.emitted = end
+        return win
+
+    def _trim(self) -> None:
+        w, c = self.w, self.m.chain
+        ctx = max(-(-c.audio_context_frames // w), c.style_context_steps) + 1
+        done = min(self.final[p].end for p in range(2))
+        keep_feats = min(self.cond_next * w - ctx * w, done - self.m.face_reach - w)
+        for p in range(2):
+            self.feats[p].drop_before(keep_feats)
+            self.final[p].drop_before(min(self.emitted, (self.step_next - self.hist_decode) * w) - 1)
+        self.flags.drop_before(self.emitted - 1)
+        for t in [t for t in self.cond if t < self.step_next - c.block_steps - 1]:
+            del self.cond[t]

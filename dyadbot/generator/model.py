@@ -1,0 +1,265 @@
+"""A model directory opened for generation: manifest checked, every graph loaded and checked.
+
+    model = load_model("dyadbot/models/default")
+
+`load_model` refuses (one line, `ModelDirError`) a folder whose manifest is missing or
+invalid, lacks a section generation needs (the five VQ streams, the face regressor, the
+transformer, the feature normalisation), or lists a graph file that is missing, is not an
+ONNX graph, or whose inputs and outputs do not match what the manifest says it is.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from dyadbot.audio import FeatureConfig, FeatureStats
+from dyadbot.errors import InputError
+from dyadbot.generator.columns import feature_columns
+from dyadbot.generator.errors import ModelDirError
+from dyadbot.training.manifest import MANIFEST_FILE, Manifest
+from dyadbot.training.parts import TOKEN_ORDER
+
+REEXPORT = "re-export it with `dyadbot export` (docs/training.md)"
+
+
+@dataclass(frozen=True)
+class SlotSpec:
+    """One slot of a stage: the stream it carries (at lag 0 or 1) and the streams it predicts."""
+
+    content: int  # index into TOKEN_ORDER
+    lag: int
+    targets: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    """One transformer stage (one step graph) and its slot schedule."""
+
+    name: str
+    graph: str
+    slots: tuple[SlotSpec, ...]
+
+    @property
+    def n_slots(self) -> int:
+        return len(self.slots)
+
+
+@dataclass(frozen=True)
+class ChainSpec:
+    """Everything the sampler needs to know about the chain transformer."""
+
+    offsets: tuple[int, ...]  # in TOKEN_ORDER
+    sizes: tuple[int, ...]
+    bos_id: int
+    vocab_size: int
+    block_steps: int
+    d_model: int
+    n_layers: int
+    n_heads: int
+    head_dim: int
+    stages: tuple[StageSpec, ...]
+    lookahead_frames: int
+    audio_context_frames: int  # past frames one conditioning step sees (receptive field)
+    style_context_steps: int  # past steps one style vector sees
+    style_dim: int
+    identities: tuple[str, ...]
+
+
+@dataclass
+class GeneratorModel:
+    """Sessions and layout of a model directory (see `load_model`)."""
+
+    path: Path
+    manifest: Manifest
+    sessions: dict  # graph name → onnxruntime.InferenceSession
+    feature_config: FeatureConfig
+    stats: FeatureStats
+    cond_columns: np.ndarray  # columns of the normalised features the audio encoder reads
+    mel_columns: np.ndarray
+    face_columns: np.ndarray
+    chain: ChainSpec
+    stream_dims: dict[str, int]
+    decoder_reach: dict[str, int]  # codes on each side one decoded frame depends on
+    face_reach: int  # frames on each side one regressed face frame depends on
+    face_identities: tuple[str, ...]
+    window: int
+    fps: float
+    n_expr: int
+
+    def graph(self, name: str):
+        return self.sessions[name]
+
+    def run(self, name: str, feed: dict[str, np.ndarray]) -> list[np.ndarray]:
+        return self.sessions[name].run(None, feed)
+
+    def encoder(self, stream: str) -> str:
+        return self.manifest.streams[stream]["encoder"]
+
+    def decoder(self, stream: str) -> str:
+        return self.manifest.streams[stream]["decoder"]
+
+    @property
+    def face_graph(self) -> str:
+        return self.manifest.face["graph"]
+
+    @property
+    def description(self) -> str:
+        pre = {c.get("preset") for c in self.manifest.training.get("checkpoints", {}).values()}
+        pre.discard(None)
+        return f"{self.path} ({', '.join(sorted(pre)) or 'unknown preset'})"
+
+
+def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel:
+    """Open and check a model directory made by `dyadbot export`."""
+    root = Path(model_dir)
+    if not root.is_dir():
+        raise ModelDirError(f"{root}: no such model folder; give a folder made by `dyadbot export`")
+    if not (root / MANIFEST_FILE).is_file():
+        raise ModelDirError(f"{root}: no {MANIFEST_FILE}; give a folder made by `dyadbot export`")
+    try:
+        m = Manifest.load(root)
+    except ModelDirError:
+        raise
+    except InputError as e:
+        raise ModelDirError(str(e)) from None
+    where = str(root / MANIFEST_FILE)
+    for key in ("transformer", "face", "feature_normalisation", "feature_config"):
+        if not getattr(m, key):
+            raise ModelDirError(f"{where}: has no {key!r} section, so it cannot generate; "
+                                f"export the VQ-VAEs, face regressor and transformer together "
+                                f"({REEXPORT})")
+    missing = [s for s in TOKEN_ORDER if s not in m.streams]
+    if missing:
+        raise ModelDirError(f"{where}: has no VQ-VAE for {', '.join(missing)}; {REEXPORT}")
+    try:
+        stats = FeatureStats.from_dict(m.feature_normalisation, where)
+        fcfg = FeatureConfig.from_dict(m.feature_config)
+        chain = _chain_spec(m.transformer)
+        cond_cols = feature_columns(stats, m.transformer["features"], where)
+        mel_cols = feature_columns(stats, ["mel"], where)
+        face_cols = feature_columns(stats, m.face["features"], where)
+        dims = {s: int(m.streams[s]["dim"]) for s in TOKEN_ORDER}
+        face_dim, face_in = int(m.face["dim"]), int(m.face["in_dim"])
+        face_reach = int(m.face["lookahead"])
+        cond_cfg = m.transformer["config"]["condition"]
+        n_mels, feature_dim = int(cond_cfg["n_mels"]), int(cond_cfg["feature_dim"])
+    except ModelDirError:
+        raise
+    except (InputError, KeyError, TypeError, ValueError, IndexError) as e:
+        raise ModelDirError(f"{where}: not a usable generator manifest ({e}); {REEXPORT}") from None
+    if cond_cols.size != feature_dim or mel_cols.size != n_mels or face_cols.size != face_in:
+        raise ModelDirError(f"{where}: feature columns do not match the graphs' input widths; "
+                            f"{REEXPORT}")
+    if any(m.codebook_sizes[s] != k for s, k in zip(TOKEN_ORDER, chain.sizes, strict=True)):
+        raise ModelDirError(f"{where}: the transformer's codebook sizes differ from the "
+                            f"VQ-VAEs'; {REEXPORT}")
+    if face_dim != dims["listener_face"]:
+        raise ModelDirError(f"{where}: face regressor and listener face VQ-VAE differ in width; "
+                            f"{REEXPORT}")
+
+    expect: dict[str, tuple[dict, dict]] = {}
+    for s in TOKEN_ORDER:
+        expect[m.streams[s]["encoder"]] = ({"motion": dims[s]}, {"indices": None})
+        expect[m.streams[s]["decoder"]] = ({"indices": None}, {"motion": dims[s]})
+    expect[m.face["graph"]] = ({"features": face_in, "identity": None}, {"face": face_dim})
+    g = m.transformer["graphs"]
+    expect[g["style"]] = ({"mel": n_mels}, {"style": chain.style_dim})
+    expect[g["audio"]] = ({"features": feature_dim, "style": chain.style_dim, "speaker_id": None,
+                           "listener_id": None}, {"cond": chain.d_model})
+    for st in chain.stages:
+        expect[st.graph] = ({"tokens": None, "position": None, "cond": chain.d_model,
+                             "past_keys": chain.head_dim, "past_values": chain.head_dim},
+                            {"logits": chain.vocab_size, "present_keys": chain.head_dim,
+                             "present_values": chain.head_dim})
+    sessions = {}
+    for name, (ins, outs) in expect.items():
+        info = m.graphs.get(name)
+        if info is None:
+            raise ModelDirError(f"{where}: names graph {name!r} but does not list it; {REEXPORT}")
+        sessions[name] = _open(root / info["file"], ins, outs, threads)
+    model = GeneratorModel(root, m, sessions, fcfg, stats, cond_cols, mel_cols, face_cols, chain,
+                           dims, {}, face_reach + 1, tuple(m.face.get("identities", [])),
+                           int(m.window), float(m.fps), int(m.n_expr))
+    model.decoder_reach.update({s: _probe_reach(model, s) for s in TOKEN_ORDER})
+    return model
+
+
+def _chain_spec(t: dict) -> ChainSpec:
+    order = list(t["token_order"])
+    if order != list(TOKEN_ORDER):
+        raise ValueError(f"token order {order} is not {list(TOKEN_ORDER)}")
+    index = {s: i for i, s in enumerate(TOKEN_ORDER)}
+    stages = []
+    for st in t["stages"]:
+        lay = st["layout"]
+        slots = tuple(SlotSpec(index[s["content"]], int(s["lag"]),
+                               tuple(index[x] for x in s["targets"])) for s in lay["slots"])
+        stages.append(StageSpec(str(lay["name"]), str(st["graph"]), slots))
+    predicted = sorted(x for st in stages for s in st.slots for x in s.targets)
+    if predicted != list(range(len(TOKEN_ORDER))):
+        raise ValueError("the stages do not predict every stream exactly once")
+    cfg, cond, cache = t["config"], t["config"]["condition"], t["cache"]
+    kernel = int(cond.get("style_kernel", 5))
+    window = int(t["window_frames"])
+    style_ctx = int(t["style_window_steps"]) - 1 + -(-(kernel - 1) // window) + 1
+    return ChainSpec(
+        tuple(int(t["offsets"][s]) for s in TOKEN_ORDER),
+        tuple(int(t["codebook_sizes"][s]) for s in TOKEN_ORDER),
+        int(t["bos_id"]), int(t["vocab_size"]), int(t["block_steps"]), int(cfg["d_model"]),
+        int(cache["n_layers"]), int(cache["n_heads"]), int(cache["head_dim"]), tuple(stages),
+        int(t["lookahead_frames"]), int(t["audio_receptive_field_frames"]), style_ctx,
+        int(cond["style_dim"]), tuple(t.get("identities") or ()))
+
+
+def _open(path: Path, ins: dict, outs: dict, threads: int):
+    import onnxruntime as ort
+
+    if not path.is_file():
+        raise ModelDirError(f"{path}: graph file is missing; {REEXPORT}")
+    opts = ort.SessionOptions()
+    opts.log_severity_level = 3
+    if threads:
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+    try:
+        sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+    except Exception as e:  # onnxruntime raises its own exception types
+        text = " ".join(str(e).split())[:120]
+        raise ModelDirError(f"{path}: not a loadable ONNX graph ({text}); {REEXPORT}") from None
+    for kind, want, got in (("input", ins, sess.get_inputs()), ("output", outs, sess.get_outputs())):
+        have = {a.name: a.shape for a in got}
+        if set(have) != set(want):
+            raise ModelDirError(f"{path}: {kind}s are {sorted(have)}, the manifest expects "
+                                f"{sorted(want)} (file from another model?); {REEXPORT}")
+        for name, last in want.items():
+            if last is not None and have[name] and have[name][-1] != last:
+                raise ModelDirError(f"{path}: {kind} {name!r} is {have[name][-1]} wide, the "
+                                    f"manifest says {last} (file from another model?); {REEXPORT}")
+    return sess
+
+
+def _probe_reach(model: GeneratorModel, stream: str, n: int = 64) -> int:
+    """Codes on each side that one decoded frame depends on, measured by changing one code."""
+    rng = np.random.default_rng(0)
+    k = model.chain.sizes[TOKEN_ORDER.index(stream)]
+    codes = rng.integers(0, k, (1, n)).astype(np.int64)
+    other = codes.copy()
+    other[0, n // 2] = (other[0, n // 2] + 1 + k // 2) % k
+    name = model.decoder(stream)
+    a = model.run(name, {"indices": codes})[0][0]
+    b = model.run(name, {"indices": other})[0][0]
+    d = np.abs(a - b).max(axis=1)
+    # int8 graphs quantise activations per call, so every frame moves a little: count only
+    # frames that move clearly more than that noise
+    quantised = model.manifest.graphs[name].get("quantization", "none") != "none"
+    changed = np.flatnonzero(d > (max(2 * np.median(d), 0.05 * d.max()) if quantised else 0))
+    if changed.size == 0:
+        return 1
+    w = model.window
+    centre = (n // 2) * w
+    frames = max(centre - changed.min(), changed.max() - (centre + w - 1))
+    return int(-(-frames // w)) + 1

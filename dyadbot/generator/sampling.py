@@ -1,0 +1,51 @@
+"""Drawing a code from one stream's logits in numpy: temperature, top-k, seeded generator.
+
+The same rule as the torch reference (`dyadbot.training.sampling.draw`): temperature 0 (or
+top-k 1) takes the argmax; otherwise logits / temperature, everything below the k-th largest
+masked (ties kept), softmax, one draw. Draws come from one `numpy.random.Generator` seeded
+per conversation, consumed in schedule order, so a seed gives the same motion every time.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from dyadbot.generator.errors import ConversationError
+
+
+@dataclass(frozen=True)
+class SamplingSettings:
+    """temperature 0 means greedy; top_k 0 means the whole codebook."""
+
+    temperature: float = 1.0
+    top_k: int = 0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not np.isfinite(self.temperature) or self.temperature < 0:
+            raise ConversationError(f"--temperature must be a number >= 0, got {self.temperature}")
+        if self.top_k < 0:
+            raise ConversationError(f"--top-k must be >= 0 (0 = whole codebook), got {self.top_k}")
+
+    @property
+    def greedy(self) -> bool:
+        return self.temperature <= 0 or self.top_k == 1
+
+    def generator(self) -> np.random.Generator:
+        return np.random.default_rng(self.seed)
+
+
+def draw(logits: np.ndarray, s: SamplingSettings, rng: np.random.Generator) -> int:
+    """(K,) logits → one code."""
+    if s.greedy:
+        return int(np.argmax(logits))
+    z = logits.astype(np.float64) / s.temperature
+    if 0 < s.top_k < z.size:
+        kth = np.partition(z, z.size - s.top_k)[z.size - s.top_k]
+        z = np.where(z < kth, -np.inf, z)
+    p = np.exp(z - z.max())
+    cdf = np.cumsum(p)
+    i = int(np.searchsorted(cdf, rng.random() * cdf[-1], side="right"))
+    return min(i, z.size - 1)
