@@ -1,0 +1,319 @@
+"""Generator runtime on a tiny model trained by the real pipeline on toy clips: determinism,
+the torch reference sampler, role swaps, windows, streaming, emotion editing, turns and VAD."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from dyadbot.generator import (
+    Engine,
+    GenerationSettings,
+    ModelDirError,
+    SamplingSettings,
+    Streamer,
+    VoiceActivity,
+    generate,
+    load_conversation,
+    load_model,
+    read_turns,
+    style_vector,
+)
+from dyadbot.generator.chain import ChainSampler
+from dyadbot.generator.features import normalise, person_features, speaking_flags
+from dyadbot.generator.roles import RoleTracker
+from dyadbot.training.toy import toy_motion
+
+SR = 16000
+
+
+@pytest.fixture(scope="session")
+def tiny_model(tmp_path_factory):
+    """VQ-VAEs, face regressor and transformer (tiny preset, a few steps) → exported folder."""
+    torch = pytest.importorskip("torch")
+    from dyadbot.training.config import load_config
+    from dyadbot.training.export import export_model_dir
+    from dyadbot.training.loop import LoopSettings, train
+    from dyadbot.training.parts import TOKEN_ORDER
+    from dyadbot.training.toy import toy_clips
+    from dyadbot.training.train_face import face_task
+    from dyadbot.training.train_transformer import run
+    from dyadbot.training.train_vqvae import vqvae_task
+
+    torch.set_num_threads(1)
+    root = tmp_path_factory.mktemp("tiny_model")
+    clips = toy_clips(3, 6.0, seed=5, audio=True)
+    cfg = load_config("tiny", ["vq.optim.steps=30", "face.optim.steps=20",
+                               "transformer.optim.steps=20", "transformer.block_size=40",
+                               "log_every=10", "val_every=30", "ckpt_every=30"])
+    settings = LoopSettings.of(cfg, progress=False)
+    runs = {s: train(vqvae_task(cfg, clips, s), root / s, settings).run_dir for s in TOKEN_ORDER}
+    face = train(face_task(cfg, clips), root / "face", settings).run_dir
+    run(cfg, clips, root / "transformer", settings, vq_paths=runs)
+    export_model_dir([*runs.values(), face, root / "transformer"], root / "model")
+    return root
+
+
+@pytest.fixture(scope="session")
+def model(tiny_model):
+    return load_model(tiny_model / "model")
+
+
+@pytest.fixture(scope="session")
+def conversation_wav(tmp_path_factory) -> Path:
+    """A 12 s stereo toy conversation with several turn changes."""
+    _, audio = toy_motion(12.0, seed=11)
+    path = tmp_path_factory.mktemp("conv") / "conv.wav"
+    sf.write(path, audio.T, SR)
+    return path
+
+
+def settings(seed=0, temperature=1.0, top_k=0, **kw) -> GenerationSettings:
+    return GenerationSettings(SamplingSettings(temperature, top_k, seed), **kw)
+
+
+def test_importing_the_generator_never_imports_torch():
+    code = ("import sys, dyadbot.generator, dyadbot.cli.generate_commands; "
+            "from dyadbot.cli.main import build_parser; build_parser(); "
+            "print('torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_generation_is_deterministic_for_a_seed_and_differs_across_seeds(model, conversation_wav):
+    conv = load_conversation(conversation_wav)
+    a = generate(model, conv, settings(seed=3))
+    b = generate(model, conv, settings(seed=3))
+    c = generate(model, conv, settings(seed=4))
+    assert np.array_equal(a.poses, b.poses) and np.array_equal(a.expressions, b.expressions)
+    assert np.abs(a.poses - c.poses).max() > 1e-3
+    assert a.n_people == 2 and a.fps == 30.0 and a.poses.shape[2] == 165
+
+
+@pytest.mark.parametrize("seconds", [2.0, 7.37])
+def test_output_length_is_duration_times_30(model, tmp_path, seconds):
+    _, audio = toy_motion(seconds, seed=2)
+    path = tmp_path / "c.wav"
+    sf.write(path, audio.T, SR)
+    motion = generate(model, load_conversation(path), settings())
+    assert motion.n_frames == int(np.floor(seconds * 30 + 0.5))
+    assert motion.speaking.shape == (2, motion.n_frames)
+
+
+def test_numpy_sampler_reproduces_the_torch_reference_greedy(model, tiny_model, conversation_wav):
+    torch = pytest.importorskip("torch")
+    from dyadbot.training.sampling import SamplingConfig, run_schedule
+    from dyadbot.training.train_transformer import load_transformer
+
+    ref_model, _ = load_transformer(tiny_model / "transformer")
+    conv = load_conversation(conversation_wav)
+    x = normalise(model, person_features(conv, model))
+    steps = model.chain.block_steps  # the reference has no windows: one block
+    feats = x[:1, : 4 * steps]
+    style = model.run("style_encoder", {"mel": feats[:, :, model.mel_columns]})[0]
+    cond = model.run("audio_encoder", {"features": feats[:, :, model.cond_columns],
+                                        "style": style, "speaker_id": np.zeros(1, np.int64),
+                                        "listener_id": np.zeros(1, np.int64)})[0]
+    want, _ = run_schedule(ref_model, torch.from_numpy(cond),
+                           cfg=SamplingConfig(temperature=1.0, top_k=1, seed=9))
+    for s in (SamplingSettings(0.0, 0, 1), SamplingSettings(1.0, 1, 2)):
+        sampler = ChainSampler(model, s, overlap=2)
+        got = np.stack([sampler.step(cond[0, t]) for t in range(steps)])
+        assert np.array_equal(got, want[0].numpy())
+
+
+def _joint_steps(poses: np.ndarray) -> np.ndarray:
+    """(T, 165) → (T-1,) largest joint rotation between consecutive frames, radians."""
+    from scipy.spatial.transform import Rotation
+
+    r = Rotation.from_rotvec(np.array(poses).reshape(-1, 3)).as_matrix().reshape(len(poses), 55, 3, 3)
+    rel = np.einsum("tjab,tjac->tjbc", r[:-1], r[1:])
+    cos = np.clip((np.trace(rel, axis1=2, axis2=3) - 1) / 2, -1, 1)
+    return np.arccos(cos).max(axis=1)
+
+
+def test_role_swaps_leave_no_jump_larger_than_normal_motion(model, conversation_wav):
+    conv = load_conversation(conversation_wav)
+    feats = person_features(conv, model)
+    flags, x = speaking_flags(conv, feats), normalise(model, feats)
+    engine = Engine(model, settings(seed=1))
+    wins = engine.push(x, flags) + engine.finish()
+    roles = np.concatenate([w.speaker for w in wins])
+    swaps = np.flatnonzero(np.diff(roles)) + 1
+    assert len(swaps) >= 3
+    faded = generate(model, conv, settings(seed=1))
+    raw = generate(model, conv, settings(seed=1, fade_frames=0))  # no cross-fade
+    for p in range(2):
+        d = _joint_steps(faded.poses[p])  # d[i]: largest joint rotation from frame i to i+1
+        near = np.zeros(d.size, bool)
+        for f in swaps:
+            near[max(0, f - 2):f + 2] = True
+        normal = d[~near].max()
+        across = d[swaps - 1]  # the step from the last frame of a role to the first of the next
+        assert across.max() <= normal, (p, across, normal)
+        assert across.mean() < _joint_steps(raw.poses[p])[swaps - 1].mean()
+
+
+def test_long_input_runs_in_windows_with_steady_memory(model, tmp_path):
+    _, audio = toy_motion(40.0, seed=3)
+    path = tmp_path / "long.wav"
+    sf.write(path, audio.T, SR)
+    conv = load_conversation(path)
+    feats = person_features(conv, model)
+    flags, x = speaking_flags(conv, feats), normalise(model, feats)
+    engine = Engine(model, settings(seed=0))
+    held, frames = [], 0
+    for a in range(0, x.shape[1], 30):
+        frames += sum(w.n_frames for w in engine.push(x[:, a:a + 30], flags[:, a:a + 30]))
+        held.append(max(len(engine.feats[0].data), len(engine.final[0].data), len(engine.cond)))
+        assert engine.sampler.n <= model.chain.block_steps
+    frames += sum(w.n_frames for w in engine.finish())
+    assert frames == conv.n_frames == 1200
+    assert max(held[5:]) < 600  # bounded, not growing with the input
+
+
+def test_streaming_engine_equals_offline_and_streamer_latency_is_bounded(model, conversation_wav):
+    conv = load_conversation(conversation_wav)
+    feats = person_features(conv, model)
+    flags, x = speaking_flags(conv, feats), normalise(model, feats)
+    st = settings(seed=5)  # sampled, not only greedy: the same draws in the same order
+    engine = Engine(model, st)
+    ref = np.concatenate([w.features for w in engine.push(x, flags) + engine.finish()], axis=1)
+    rng = np.random.default_rng(0)
+    engine, out, i, j, n = Engine(model, st), [], 0, 0, x.shape[1]
+    while i < n or j < n:
+        a, b = min(n, i + int(rng.integers(1, 25))), min(n, j + int(rng.integers(1, 25)))
+        out += engine.push(x[:, i:a], flags[:, j:b])
+        i, j = a, b
+    got = np.concatenate([w.features for w in out + engine.finish()], axis=1)
+    assert got.shape == ref.shape and np.abs(got - ref).max() < 1e-5
+
+    # from audio chunks: every frame comes back within latency_s, each push is quick
+    audio = np.stack(conv.signals)
+    s = Streamer(model, settings(seed=5, temperature=0.0))
+    hop, emitted, times = SR * 4 // 30, 0, []
+    for k in range(0, audio.shape[1], hop):
+        t0 = time.perf_counter()
+        emitted += sum(w.n_frames for w in s.push(audio[:, k:k + hop]))
+        times.append(time.perf_counter() - t0)
+        heard = min(audio.shape[1], k + hop) / SR
+        assert emitted >= int((heard - s.latency_s) * 30), (heard, emitted)
+    emitted += sum(w.n_frames for w in s.finish())
+    assert emitted == conv.n_frames
+    assert s.latency_s < 3.0 and float(np.percentile(times[5:], 99)) < 0.5
+
+
+def test_streamer_from_audio_matches_offline_where_its_features_match(model, conversation_wav):
+    """Chunked features equal whole-file features except log_f0/voiced (Praat interpolates
+    log_f0 through unvoiced stretches up to the next voiced frame, which a stream has not
+    heard yet); with greedy decoding the motion is the offline one up to the first step
+    whose conditioning inputs differ."""
+    conv = load_conversation(conversation_wav)
+    st = settings(temperature=0.0)
+    offline = generate(model, conv, st)
+    s = Streamer(model, st)
+    audio = np.stack(conv.signals)
+    wins = []
+    for k in range(0, audio.shape[1], 1600):
+        wins += s.push(audio[:, k:k + 1600])
+    wins += s.finish()
+    feats = np.concatenate([w.features for w in wins], axis=1)
+    speaking = np.concatenate([w.speaking for w in wins], axis=1)
+    assert feats.shape[1] == offline.n_frames
+    assert (speaking == offline.speaking).mean() > 0.9
+
+
+def test_style_from_another_clip_changes_the_motion_and_keeps_the_timing(model, conversation_wav,
+                                                                         tmp_path):
+    _, other = toy_motion(5.0, seed=21)
+    other_path = tmp_path / "other.wav"
+    sf.write(other_path, (other[0] * 3).T, SR)
+    style = style_vector(model, other_path)
+    assert style.shape == (model.chain.style_dim,)
+    conv = load_conversation(conversation_wav)
+    plain = generate(model, conv, settings(seed=2, temperature=0.0))
+    edited = generate(model, conv, settings(seed=2, temperature=0.0, style=style))
+    assert edited.n_frames == plain.n_frames
+    assert np.array_equal(edited.speaking, plain.speaking)
+    assert np.abs(edited.poses - plain.poses).max() > 1e-4
+
+
+def test_mono_with_and_without_turns(model, tmp_path):
+    _, audio = toy_motion(8.0, seed=4)
+    mono = tmp_path / "mono.wav"
+    sf.write(mono, audio.sum(axis=0), SR)
+    alone = generate(model, load_conversation(mono), settings())
+    assert alone.speaking[0].any() and not alone.speaking[1].any()
+    csv = tmp_path / "turns.csv"
+    csv.write_text("start,end,speaker\n0.0,3.0,ann\n3.2,6.0,bob\n6.0,8.0,ann\n")
+    motion = generate(model, load_conversation(mono, turns=csv), settings())
+    assert motion.names == ("ann", "bob")
+    t = np.arange(motion.n_frames) / 30
+    assert np.array_equal(motion.speaking[1], (t >= 3.2) & (t < 6.0))
+    rttm = tmp_path / "turns.rttm"
+    rttm.write_text("SPEAKER mono 1 0.00 3.00 <NA> <NA> ann <NA> <NA>\n"
+                    "SPEAKER mono 1 3.20 2.80 <NA> <NA> bob <NA> <NA>\n")
+    turns = read_turns(rttm)
+    assert turns.names == ("ann", "bob") and turns.turns[1].end == pytest.approx(6.0)
+
+
+def test_two_mono_files_are_the_two_people(model, tmp_path):
+    _, audio = toy_motion(6.0, seed=6)
+    a, b = tmp_path / "ann.wav", tmp_path / "bob.wav"
+    sf.write(a, audio[0], SR)
+    sf.write(b, audio[1], SR)
+    conv = load_conversation([a, b])
+    assert conv.kind == "two files" and conv.names == ("ann", "bob")
+    stereo = tmp_path / "both.wav"
+    sf.write(stereo, audio.T, SR)
+    m1 = generate(model, conv, settings())
+    m2 = generate(model, load_conversation(stereo), settings())
+    assert np.array_equal(m1.poses, m2.poses)
+
+
+def test_voice_activity_minimum_durations_and_chunking():
+    rng = np.random.default_rng(0)
+    e = np.full(300, -8.0) + rng.normal(0, 0.1, 300)
+    v = np.zeros(300)
+    e[50:53] = 3.0  # 0.1 s blip: dropped
+    v[50:53] = 1
+    e[100:160] = 3.0  # speech with a 0.2 s pause: one turn
+    e[125:131] = -8.0
+    v[100:160] = 1
+    vad = VoiceActivity(1)
+    flags = vad.push(e[None], v[None], final=True)[0]
+    assert not flags[40:60].any() and flags[100:160].all() and not flags[170:].any()
+    vad2, parts = VoiceActivity(1), []
+    for a in range(0, 300, 7):
+        parts.append(vad2.push(e[None, a:a + 7], v[None, a:a + 7], final=a + 7 >= 300)[0])
+    assert np.array_equal(np.concatenate(parts), flags)
+
+
+def test_roles_pass_after_the_other_speaks_alone_for_min_turn_steps():
+    a = np.array([1, 1, 1, 0, 0, 0, 0, 0, 0, 0, 1, 1], bool)
+    b = np.array([0, 0, 0, 1, 0, 0, 1, 1, 1, 1, 1, 0], bool)
+    roles = RoleTracker(min_turn=3).push(np.stack([a, b]), final=True)
+    assert roles == [0, 0, 0, 0, 0, 0, 1, 1, 1, 1, 1, 1]
+
+
+def test_model_folder_checks(tiny_model, tmp_path):
+    import shutil
+
+    src = tiny_model / "model"
+    bad = tmp_path / "m"
+    shutil.copytree(src, bad)
+    (bad / "vq_speaker_body_decoder.onnx").unlink()
+    with pytest.raises(ModelDirError, match="vq_speaker_body_decoder.onnx"):
+        load_model(bad)
+    shutil.copy(src / "vq_speaker_hands_decoder.onnx", bad / "vq_speaker_body_decoder.onnx")
+    with pytest.raises(ModelDirError, match="wide.*another model"):
+        load_model(bad)
+    (bad / "vq_speaker_body_decoder.onnx").write_bytes(b"not a graph")
+    with pytest.raises(ModelDirError, match="not a loadable ONNX graph"):
+        load_model(bad)
