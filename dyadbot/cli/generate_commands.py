@@ -5,7 +5,15 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from dyadbot.cli.common import command
+from dyadbot.cli.common import (
+    command,
+    output_path,
+    rate_arg,
+    render_outputs,
+    robots_arg,
+    run_check,
+    size_arg,
+)
 from dyadbot.errors import InputError
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "default"
@@ -67,9 +75,8 @@ def _summary(conv, motion) -> str:
 
 
 def _check_out(path: str | None, what: str = "motion") -> Path | None:
-    from dyadbot.cli.replay_commands import _output
 
-    return _output(path, (".npz",), what)
+    return output_path(path, (".npz",), what)
 
 
 # --- commands ------------------------------------------------------------------------------
@@ -84,18 +91,17 @@ def cmd_generate(args) -> int:
 
 
 def cmd_run(args) -> int:
-    from dyadbot.cli.replay_commands import _output, _rate, _render, _robots, _run_check, _size
     from retarget import retarget_motion
 
     motion_out = _check_out(args.output)
     traj_out = _check_out(args.trajectory, "trajectory")
-    video = _output(args.video, (".mp4",), "video")
-    report_path = _output(args.report, (".json",), "report")
-    size = _size(args.size)
-    robots = _robots(args.robots)
+    video = output_path(args.video, (".mp4",), "video")
+    report_path = output_path(args.report, (".json",), "report")
+    size = size_arg(args.size)
+    robots = robots_arg(args.robots)
     if len(robots) != 2:
         raise InputError("--robots needs two robots, one per person")
-    rate = _rate(args.rate)
+    rate = rate_arg(args.rate)
     conv, motion = _generate(args)
     print(_summary(conv, motion))
     if motion_out:
@@ -107,8 +113,8 @@ def cmd_run(args) -> int:
     if traj_out:
         traj.save(traj_out)
         print(f"wrote {traj_out}")
-    report = _run_check(traj, False, report_path)
-    _render(traj, video, None, motion, size=size, progress=not args.quiet)
+    report = run_check(traj, False, report_path)
+    render_outputs(traj, video, None, motion, size=size, progress=not args.quiet)
     if args.port:
         if not report.passed and not args.force:
             raise InputError("the MuJoCo check failed (see above); refusing to drive hardware. "

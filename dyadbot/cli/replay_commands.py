@@ -6,64 +6,20 @@ import json
 import sys
 from pathlib import Path
 
-from dyadbot.cli.common import command
+from dyadbot.cli.common import (
+    command,
+    load_trajectory,
+    output_path,
+    rate_arg,
+    render_outputs,
+    robots_arg,
+    run_check,
+    size_arg,
+)
 from dyadbot.errors import InputError
-from dyadbot.robot import RobotDescription, available_robots, load_robot
+from dyadbot.robot import available_robots, load_robot
 
 DEFAULT_ROBOTS = "desk-dxl,desk-sts"
-
-
-# --- argument helpers --------------------------------------------------------------------
-
-def _robots(spec: str) -> list[RobotDescription]:
-    names = [s.strip() for s in spec.split(",") if s.strip()]
-    if not 1 <= len(names) <= 2:
-        raise InputError(f"--robots takes one or two robot names separated by a comma, got {spec!r}")
-    return [load_robot(n) for n in names]
-
-
-def _output(path: str | None, suffixes: tuple[str, ...], what: str) -> Path | None:
-    """Validate an output path before any long work starts."""
-    if path is None:
-        return None
-    p = Path(path)
-    if p.suffix.lower() not in suffixes:
-        raise InputError(f"{what} {p}: use a file name ending in {' or '.join(suffixes)}")
-    if not (p.parent if str(p.parent) else Path(".")).is_dir():
-        raise InputError(f"{what} {p}: folder {p.parent} does not exist; create it first")
-    if p.is_dir():
-        raise InputError(f"{what} {p} is a folder; give a file name")
-    return p
-
-
-def _rate(value: str) -> float:
-    try:
-        rate = float(value)
-    except ValueError:
-        raise InputError(f"--rate must be a number of Hz, got {value!r}") from None
-    if not 1.0 <= rate <= 1000.0:
-        raise InputError(f"--rate {rate:g} Hz is outside 1..1000 Hz")
-    return rate
-
-
-def _size(value: str) -> tuple[int, int]:
-    try:
-        w, h = (int(v) for v in value.lower().split("x"))
-    except ValueError:
-        raise InputError(f"--size must look like 640x360, got {value!r}") from None
-    if not (64 <= w <= 3840 and 64 <= h <= 2160):
-        raise InputError(f"--size {w}x{h} is outside 64x64..3840x2160")
-    return w, h
-
-
-def _load_trajectory(path: str):
-    from dyadbot.trajectory import Trajectory
-
-    return Trajectory.load(path)
-
-
-def _robots_of(traj) -> list[RobotDescription]:
-    return [load_robot(r) for r in traj.robots]
 
 
 # --- commands ------------------------------------------------------------------------------
@@ -92,13 +48,13 @@ def _retarget(args):
     from dyadbot.importers import load_motion
     from retarget import retarget_motion
 
-    robots = _robots(args.robots)
+    robots = robots_arg(args.robots)
     motion = load_motion(args.motion, fps=args.fps)
     if motion.n_people == 1 and not args.mirror and len(robots) == 2:
         robots = robots[:1]
         print(f"{args.motion}: one person; driving {robots[0].name} only (use --mirror to drive both)",
               file=sys.stderr)
-    traj, summaries = retarget_motion(motion, robots, rate=_rate(args.rate), mirror=args.mirror)
+    traj, summaries = retarget_motion(motion, robots, rate=rate_arg(args.rate), mirror=args.mirror)
     if args.mirror:  # what the robots perform: the person and their mirror image
         from dyadbot.mirror import mirror_motion
         from dyadbot.motion import DyadMotion
@@ -108,8 +64,8 @@ def _retarget(args):
 
 
 def cmd_retarget(args) -> int:
-    out = _output(args.output, (".npz",), "trajectory")
-    csv_out = _output(args.csv, (".csv",), "CSV")
+    out = output_path(args.output, (".npz",), "trajectory")
+    csv_out = output_path(args.csv, (".csv",), "CSV")
     _, traj, summaries = _retarget(args)
     traj.save(out)
     if csv_out:
@@ -123,66 +79,36 @@ def cmd_retarget(args) -> int:
     return 0
 
 
-def _run_check(traj, as_json: bool, report_path: Path | None):
-    from dyadbot.atomic import atomic_output
-    from sim.check import check_trajectory
-
-    report = check_trajectory(traj, _robots_of(traj))
-    if as_json:
-        print(json.dumps(report.to_json(), indent=2))
-    else:
-        print(report.format_table())
-    if report_path:
-        with atomic_output(report_path) as tmp:
-            tmp.write_text(json.dumps(report.to_json(), indent=2))
-    return report
-
-
 def cmd_check(args) -> int:
-    report_path = _output(args.report, (".json",), "report")
-    report = _run_check(_load_trajectory(args.trajectory), args.json, report_path)
+    report_path = output_path(args.report, (".json",), "report")
+    report = run_check(load_trajectory(args.trajectory), args.json, report_path)
     return 0 if report.passed else 1
 
 
-def _render(traj, video: Path | None, plot: Path | None, motion=None, fps=30.0,
-            size=(640, 360), progress=True) -> None:
-    if video:
-        from sim.render import render_video
-
-        render_video(traj, video, robots=_robots_of(traj), motion=motion, fps=fps, size=size,
-                     progress=progress)
-        print(f"wrote {video}")
-    if plot:
-        from sim.plot import plot_trajectory
-
-        plot_trajectory(traj, plot, robots=_robots_of(traj))
-        print(f"wrote {plot}")
-
-
 def cmd_render(args) -> int:
-    video = _output(args.output, (".mp4",), "video")
-    plot = _output(args.plot, (".png",), "plot")
-    size = _size(args.size)
-    traj = _load_trajectory(args.trajectory)
+    video = output_path(args.output, (".mp4",), "video")
+    plot = output_path(args.plot, (".png",), "plot")
+    size = size_arg(args.size)
+    traj = load_trajectory(args.trajectory)
     motion = None
     if args.motion:
         from dyadbot.importers import load_motion
 
         motion = load_motion(args.motion)
-    _render(traj, video, plot, motion, fps=args.video_fps, size=size, progress=not args.quiet)
+    render_outputs(traj, video, plot, motion, fps=args.video_fps, size=size, progress=not args.quiet)
     return 0
 
 
 def cmd_replay(args) -> int:
-    traj_out = _output(args.output, (".npz",), "trajectory")
-    video = _output(args.video, (".mp4",), "video")
-    plot = _output(args.plot, (".png",), "plot")
-    report_path = _output(args.report, (".json",), "report")
-    size = _size(args.size)
+    traj_out = output_path(args.output, (".npz",), "trajectory")
+    video = output_path(args.video, (".mp4",), "video")
+    plot = output_path(args.plot, (".png",), "plot")
+    report_path = output_path(args.report, (".json",), "report")
+    size = size_arg(args.size)
     if args.port:  # a wrong port is bad input: say so before any long work
         from dyadbot.cli.bus_commands import parse_ports, require_port
 
-        for path in parse_ports(args.port, tuple(r.name for r in _robots(args.robots))).values():
+        for path in parse_ports(args.port, tuple(r.name for r in robots_arg(args.robots))).values():
             require_port(path)
     motion, traj, summaries = _retarget(args)
     if not args.json:
@@ -191,8 +117,8 @@ def cmd_replay(args) -> int:
     if traj_out:
         traj.save(traj_out)
         print(f"wrote {traj_out}")
-    report = _run_check(traj, args.json, report_path)
-    _render(traj, video, plot, motion if args.stick_figures else None, size=size,
+    report = run_check(traj, args.json, report_path)
+    render_outputs(traj, video, plot, motion if args.stick_figures else None, size=size,
             progress=not args.quiet)
     if args.port:
         if not report.passed and not args.force:
@@ -212,11 +138,11 @@ def cmd_demo(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     motion = scripted_exchange(duration=args.duration)
     motion.save(out / "demo_motion.npz")
-    robots = _robots(DEFAULT_ROBOTS)
+    robots = robots_arg(DEFAULT_ROBOTS)
     traj, _ = retarget_motion(motion, robots)
     traj.save(out / "demo_trajectory.npz")
-    report = _run_check(traj, False, out / "demo_check.json")
-    _render(traj, out / "demo.mp4", out / "demo_joints.png", motion, size=_size(args.size),
+    report = run_check(traj, False, out / "demo_check.json")
+    render_outputs(traj, out / "demo.mp4", out / "demo_joints.png", motion, size=size_arg(args.size),
             progress=not args.quiet)
     print(f"demo written to {out}/ (motion, trajectory, check report, video, plot)")
     return 0 if report.passed else 1
