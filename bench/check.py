@@ -10,10 +10,9 @@ alone, then the whole `check_trajectory` (scene build, loop and statistics).
 
 from __future__ import annotations
 
-import time
-
 import mujoco
 import numpy as np
+from timing import best_of  # bench/timing.py
 
 from dyadbot.robot import load_robot
 from dyadbot.trajectory import RobotTrack, Trajectory
@@ -39,13 +38,6 @@ def sine_trajectory(robots, fps: float, seconds: float = SECONDS) -> Trajectory:
     return Trajectory(fps, tuple(tracks), source="bench sine")
 
 
-def best_of(fn, repeats: int = 3) -> float:
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def raw_physics_seconds(scene) -> float:
@@ -60,7 +52,7 @@ def raw_physics_seconds(scene) -> float:
         d.ctrl[scene.actuator_ids] = d.qpos[scene.qpos_adr]
         mujoco.mj_step(m, d, nstep=steps)
 
-    return best_of(run)
+    return best_of(run, 3)
 
 
 def bench(robots) -> None:
@@ -72,8 +64,8 @@ def bench(robots) -> None:
     for fps in (100.0, 30.0):
         traj = sine_trajectory(robots, fps)
         cmd = np.concatenate([tr.positions for tr in traj.tracks], axis=1)
-        loop = best_of(lambda: simulate(scene, cmd, traj.times))  # noqa: B023
-        full = best_of(lambda: check_trajectory(traj, robots))  # noqa: B023
+        loop = best_of(lambda: simulate(scene, cmd, traj.times), 3)  # noqa: B023
+        full = best_of(lambda: check_trajectory(traj, robots), 3)  # noqa: B023
         report = check_trajectory(traj, robots)
         verdict = "pass" if report.passed else "FAIL: " + "; ".join(report.reasons[:2])
         print(f"  {fps:3.0f} Hz: simulation loop                   {SECONDS / loop:7.0f}x real time")

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import best_of  # bench/timing.py
 
 BEAT2 = Path(__file__).resolve().parents[2] / "shared" / "data" / "beat2_scott" / "2_scott_0_1_1.wav"
 SR = 16000
@@ -27,13 +28,6 @@ def synthetic(seconds: float = 60.0) -> np.ndarray:
     return (y + rng.normal(0, 0.01, t.size)).astype(np.float32)
 
 
-def best_of(fn, repeats: int = 5) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> None:

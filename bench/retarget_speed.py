@@ -9,10 +9,10 @@ loop, to show what vectorising buys.
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
+from timing import best_of  # bench/timing.py
 
 from dyadbot.motion import DyadMotion
 from dyadbot.robot import load_robot
@@ -31,13 +31,6 @@ def load() -> tuple[DyadMotion, str]:
     return DyadMotion.single(30.0, poses, np.zeros((1906, 100))), "synthetic random walk"
 
 
-def best_of(fn, repeats: int = 5) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def main() -> None:
