@@ -36,6 +36,18 @@ class VirtualServo:
         self.alarm = 0  # health bits (see the vendor's error_bits)
         self.online = True
         self._last = time.monotonic()
+        # the registers every request touches, as (address, end, register); `update` runs on
+        # every read and write, so it works on these directly
+        t = self.table
+        self._torque = t["torque_enable"].address
+        self._baud = t["baud_rate"].address
+        self._delay = t["return_delay"].address
+        self._vcap = self._slot("velocity_cap")
+        self._goal = self._slot("goal_position")
+        self._present = self._slot("present_position")
+        self._health = self._slot(vendor.health_register)
+        self._cap_scale = t.velocity_unit * t.ticks_per_rev / (2 * math.pi)  # ticks/s per cap unit
+        self._dxl = vendor.protocol == "dynamixel2"
         code = self.table.baud_code(baudrate)
         if code is None:
             raise ValueError(f"{self.table.family} servos have no baud rate {baudrate}")
@@ -50,6 +62,18 @@ class VirtualServo:
             self._set("lock", 1)
 
     # --- register image --------------------------------------------------------------------
+    def _slot(self, name: str) -> tuple[int, int, object]:
+        reg = self.table[name]
+        return reg.address, reg.address + reg.size, reg
+
+    def _value(self, slot) -> int:
+        a, b, reg = slot
+        return reg.decode(int.from_bytes(self.regs[a:b], "little"))
+
+    def _store(self, slot, value: int) -> None:
+        a, b, reg = slot
+        self.regs[a:b] = reg.encode(value).to_bytes(b - a, "little")
+
     def _set(self, name: str, value: int) -> None:
         reg = self.table[name]
         self.regs[reg.address: reg.address + reg.size] = bytes(reg.to_bytes(value))
@@ -60,15 +84,15 @@ class VirtualServo:
 
     @property
     def torque(self) -> bool:
-        return bool(self.get("torque_enable"))
+        return bool(self.regs[self._torque])
 
     @property
     def baudrate(self) -> int:
-        return self.table.baud_codes.get(self.get("baud_rate"), 0)
+        return self.table.baud_codes.get(self.regs[self._baud], 0)
 
     @property
     def return_delay_s(self) -> float:
-        return self.get("return_delay") * self.table.return_delay_unit_us * 1e-6
+        return self.regs[self._delay] * self.table.return_delay_unit_us * 1e-6
 
     def error_byte(self) -> int:
         if not self.alarm:
@@ -79,15 +103,15 @@ class VirtualServo:
     def update(self, now: float | None = None) -> None:
         now = time.monotonic() if now is None else now
         dt, self._last = max(0.0, now - self._last), now
-        if self.torque:
-            cap = self.get("velocity_cap") * self.table.velocity_unit * self.table.ticks_per_rev / (2 * math.pi)
+        if self.regs[self._torque]:
+            cap = self._value(self._vcap) * self._cap_scale
             speed = min(cap, self.top_speed) if cap > 0 else self.top_speed
-            err = self.get("goal_position") - self.present
+            err = self._value(self._goal) - self.present
             self.present += max(-speed * dt, min(speed * dt, err))
         elif self.external is not None:
             self.present = float(self.external(now))
-        self._set("present_position", int(round(self.present)))
-        self._set(self.vendor.health_register, self.alarm)
+        self._store(self._present, int(round(self.present)))
+        self._store(self._health, self.alarm)
 
     def trip(self, bits: int) -> None:
         """Raise an alarm (e.g. overload): the servo drops torque, as real ones do."""
@@ -103,16 +127,15 @@ class VirtualServo:
     def write(self, address: int, data: bytes, now: float) -> int:
         """Apply a write; returns the Protocol 2.0 error number (0 = accepted)."""
         self.update(now)
-        torque = self.table["torque_enable"]
-        if self.vendor.protocol == "dynamixel2" and address < torque.address and self.torque:
+        torque = self._torque
+        if self._dxl and address < torque and self.regs[torque]:
             return ACCESS_ERROR_DXL
         end = address + len(data)
         self.regs[address:end] = data
-        goal = self.table["goal_position"]
-        if address <= goal.address < end:
-            self.logs.goals.append((now, self.get("goal_position")))
-        if address <= torque.address < end:
+        if address <= self._goal[0] < end:
+            self.logs.goals.append((now, self._value(self._goal)))
+        if address <= torque < end:
             if self.alarm:
-                self._set("torque_enable", 0)
-            self.logs.torque.append((now, self.get("torque_enable")))
+                self.regs[torque] = 0
+            self.logs.torque.append((now, self.regs[torque]))
         return 0

@@ -37,6 +37,10 @@ TCGETS2 = 0x802C542A  # Linux ioctl: termios2 with the actual baud rate
 BROADCAST = 0xFE
 PING, READ, WRITE, REBOOT, SYNC_READ, SYNC_WRITE = 0x01, 0x02, 0x03, 0x08, 0x82, 0x83
 USB_PACKET = 62  # payload bytes an FTDI-style adapter forwards per USB packet
+# Timed wake-ups of a thread come 50-100 µs late on a busy machine (more in a VM). The last
+# packet of each answer is waited for by polling over this final stretch, so that it leaves
+# when its last byte is off the wire: never earlier, and not later either, as hardware would.
+SPIN_S = 0.0003
 
 
 @dataclass
@@ -86,7 +90,7 @@ class BusEmulator:
         self.path = os.ttyname(self._slave)
         self._wake_r, self._wake_w = os.pipe()
         self._buffer = bytearray()
-        self._pending: list[tuple[float, int, bytes]] = []  # (send at, seq, bytes)
+        self._pending: list[tuple[float, int, bytes, bool]] = []  # (send at, seq, bytes, on time)
         self._seq = 0
         self._wire_free = 0.0
         self._running = False
@@ -182,7 +186,11 @@ class BusEmulator:
                 self.vanished_at = time.monotonic()
                 return
             now = time.monotonic()
-            wait = max(0.0, self._pending[0][0] - now) if self._pending else 0.2
+            if self._pending:
+                at, _, _, on_time = self._pending[0]
+                wait = max(0.0, at - now - (SPIN_S if on_time else 0.0))
+            else:
+                wait = 0.2
             try:
                 readable, _, _ = select.select([self._master, self._wake_r], [], [], wait)
             except (OSError, ValueError):
@@ -202,13 +210,15 @@ class BusEmulator:
     def _flush_due(self) -> None:
         now = time.monotonic()
         while self._pending and self._pending[0][0] <= now:
-            _, _, data = heapq.heappop(self._pending)
+            data = heapq.heappop(self._pending)[2]
             with contextlib.suppress(OSError):
                 os.write(self._master, data)
 
-    def _send(self, at: float, data: bytes) -> None:
+    def _send(self, at: float, data: bytes, on_time: bool = False) -> None:
+        """Queue `data` to reach the host at `at`; `on_time` polls for the moment instead of
+        trusting a timed wake-up (for the packet that completes an answer)."""
         self._seq += 1
-        heapq.heappush(self._pending, (at, self._seq, data))
+        heapq.heappush(self._pending, (at, self._seq, data, on_time))
 
     def _handle(self, arrived: float) -> None:
         baud = port_baudrate(self._master)
@@ -219,6 +229,7 @@ class BusEmulator:
             replies = self._execute(ins, baud, arrived)
             t = wire_end
             chunk, chunk_at = b"", t
+            chunks: list[tuple[float, bytes]] = []  # as the adapter forwards them
             for servo, packet in replies:
                 if self.wire_timing:
                     t += servo.return_delay_s + len(packet) * byte_time
@@ -231,10 +242,12 @@ class BusEmulator:
                     continue
                 chunk, chunk_at = chunk + packet, at
                 if len(chunk) >= USB_PACKET:
-                    self._send(chunk_at, chunk)
+                    chunks.append((chunk_at, chunk))
                     chunk = b""
             if chunk:
-                self._send(chunk_at, chunk)
+                chunks.append((chunk_at, chunk))
+            for n, (at, data) in enumerate(chunks, 1):
+                self._send(at, data, on_time=self.wire_timing and n == len(chunks))
             self._wire_free = t if self.wire_timing else arrived
 
     def _fault(self, at: float, packet: bytes) -> tuple[float, bytes] | None:

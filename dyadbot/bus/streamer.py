@@ -23,6 +23,7 @@ from dyadbot.bus.limiter import Limiter
 from dyadbot.bus.profile import min_jerk, min_jerk_duration
 from dyadbot.bus.stop import HOLD, REST, StopControl
 from dyadbot.bus.telemetry import TickStats
+from dyadbot.bus.ticklink import TickLink
 from dyadbot.bus.timerslack import request_realtime, tighten_timer_slack
 
 
@@ -38,6 +39,7 @@ class StreamSettings:
     settle_tol: float = 0.03  # rad
     max_step: float | None = None  # rad per tick; default max_velocity / rate
     keep_commands: bool = False  # keep every commanded position in the result (tests)
+    sdk_tick: bool = False  # per-tick goal write and position read through the SDKs' group classes (slower)
     skip_missed: bool = True  # a loop that falls behind skips ticks; False runs every tick, late
     realtime: bool = False  # ask for SCHED_FIFO for the control threads (root / CAP_SYS_NICE)
 
@@ -103,6 +105,9 @@ class RobotStreamer:
         p, t = self.bus.vendor.packets, self.bus.table
         wire_bytes = p.sync_read_request(len(self.ids)) + len(self.ids) * p.status(t["present_position"].size)
         self._read_time = wire_bytes * self.bus.byte_time + 0.001  # a good sync read, with margin
+        # the per-tick transactions, without the SDKs' per-byte Python (`ticklink`)
+        self.link = None if settings.sdk_tick else TickLink(self.bus, self.ids)
+        self._tick_conv = [(float(z), float(d), self.jm.scale) for z, d in zip(self.jm.zero, self.jm.direction, strict=True)]
 
     # --- before the run ------------------------------------------------------------------------
     def read_start_pose(self) -> np.ndarray:
@@ -188,7 +193,7 @@ class RobotStreamer:
         return res
 
     def _loop(self, clock: DeadlineClock, plan: Plan, q_start: np.ndarray) -> None:
-        s, res, bus = self.settings, self.result, self.bus
+        s, res = self.settings, self.result
         self.limiter.reset(q_start)
         stop_mode: str | None = None
         stop_pos = stop_vel = None
@@ -197,7 +202,7 @@ class RobotStreamer:
         last_ok = time.monotonic()
         faulted = False
         health_k = 0
-        ahead = None  # (tick, limiter state before it, command): the next tick's command, early
+        ahead = None  # (tick, limiter state before it, command, goals): the next tick's, early
         k = 0
 
         def step_ahead() -> None:
@@ -205,7 +210,8 @@ class RobotStreamer:
             nxt = k + 1
             if stop_mode is None and self.control.mode is None and nxt < len(plan.positions):
                 state = self.limiter.state()
-                ahead = (nxt, state, self.limiter.step(plan.positions[nxt], plan.velocities[nxt]))
+                cmd = self.limiter.step(plan.positions[nxt], plan.velocities[nxt])
+                ahead = (nxt, state, cmd, self._goals(cmd))
         while True:
             k_run, t_start = clock.wait(k)
             late = t_start - clock.deadline(k)
@@ -241,23 +247,28 @@ class RobotStreamer:
             else:  # the stop move is over: hold its last point
                 target, velocity = stop_pos[-1], None
 
-            # the early command was computed last tick while the replies were on the wire
-            cmd = early[2] if early is not None else self.limiter.step(target, velocity)
-            # held back when a read follows, so that goals and read request leave together
-            bus.sync_write("goal_position", self.jm.to_ticks(cmd), hold=not faulted)
+            # the early command (and its packet) was made last tick while the replies were on the wire
+            if early is not None:
+                cmd, goals = early[2], early[3]
+            else:
+                cmd = self.limiter.step(target, velocity)
+                goals = self._goals(cmd)
             if s.keep_commands:
                 res.commands.append(cmd)
             res.ticks += 1
 
+            done = False
             if stop_mode is not None and k - stop_k0 >= len(stop_pos) - 1 and self.limiter.at_rest:
                 if settle_until is None:
                     settle_until = time.monotonic() + s.settle_s
-                if stop_mode == HOLD or time.monotonic() >= settle_until or self._settled(stop_pos[-1]):
-                    bus.flush()
-                    return
+                done = stop_mode == HOLD or time.monotonic() >= settle_until or self._settled(stop_pos[-1])
+            # goals and the read request leave together, in one write
+            sent_at = self._write_goals(goals, read=not (faulted or done))
+            if done:
+                return
 
             if not faulted:
-                if self._read_present(clock, k, step_ahead):
+                if self._read_present(clock, k, step_ahead, sent_at):
                     last_ok = time.monotonic()
                 elif time.monotonic() - last_ok > s.fault_after_s:
                     faulted = True
@@ -294,21 +305,50 @@ class RobotStreamer:
             return False
         return bool(np.max(np.abs(self.jm.to_radians(self.present_ticks) - rest)) < self.settings.settle_tol)
 
-    def _read_present(self, clock: DeadlineClock, k: int, while_waiting=None) -> bool:
-        """One sync read, retried while the tick still has time; updates telemetry.
-        `while_waiting` runs once while the first read's replies are on the wire."""
-        bus = self.bus
+    def _goals(self, cmd) -> object:
+        """What `_write_goals` sends for the command `cmd` (rad): the sync-write packet."""
+        if self.link is None:
+            return self.jm.to_ticks(cmd)
+        # JointMap.to_ticks in Python floats (same operations, same rounding: half to even)
+        return self.link.goal_packet([round(z + d * q * sc)
+                                      for (z, d, sc), q in zip(self._tick_conv, cmd.tolist(), strict=True)])
+
+    def _write_goals(self, goals, read: bool) -> float:
+        """Send the goals; with `read`, the present-position read request leaves with them
+        (one write). Returns when they left."""
+        if self.link is None:
+            # held back when a read follows, so that goals and read request leave together
+            self.bus.sync_write("goal_position", goals, hold=read)
+            return time.monotonic()
+        return self.link.send(goals + self.link.read_request if read else goals)
+
+    def _read_present(self, clock: DeadlineClock, k: int, while_waiting=None, sent_at: float = 0.0) -> bool:
+        """Replies to the read request sent with the goals at `sent_at`, read again while
+        the tick still has time; updates telemetry. `while_waiting` runs once while the first
+        read's replies are on the wire."""
+        bus, link, ids = self.bus, self.link, self.ids
         budget_end = clock.deadline(k + 1)
         attempt = 0
         while True:
-            r = bus.sync_read("present_position", self.ids, while_waiting if attempt == 0 else None)
+            if link is None:
+                r = bus.sync_read("present_position", ids, while_waiting if attempt == 0 else None)
+                errors = bus.last_errors
+            else:
+                if attempt:
+                    sent_at = link.send(link.read_request)
+                elif while_waiting is not None:
+                    while_waiting()
+                values = link.receive(sent_at)
+                r = None if values is None else dict(zip(ids, values, strict=True))
+                errors = link.errors
             if r is not None:
                 self.present_ticks = r
-                self._flagged = [i for i, e in bus.last_errors.items()
-                                 if bus.vendor.describe_alarm(e, None)]
+                if any(errors.values()):
+                    self._flagged = [i for i, e in errors.items() if bus.vendor.describe_alarm(e, None)]
                 if self._last_cmd is not None:
-                    err = np.abs(self.jm.to_radians(r) - np.asarray(self._last_cmd))
-                    self.stats.errors.append(float(err.max()))
+                    self.stats.errors.append(max(
+                        abs(d * (r[i] - z) / sc - c)
+                        for i, (z, d, sc), c in zip(ids, self._tick_conv, self._last_cmd.tolist(), strict=True)))
                 return True
             attempt += 1
             # retry when a good read would still end before the next tick is due
