@@ -37,6 +37,7 @@ from dyadbot.trajectory import RobotTrack, Trajectory
 
 ROBOTS = ("desk-dxl", "desk-sts")
 REALTIME = False  # --realtime: control threads at SCHED_FIFO (as `dyadbot play --realtime`)
+SDK_TICK = False  # --sdk-tick: per-tick transactions through the SDKs' group classes (the old path)
 
 
 def sine_trajectory(robots, seconds: float, fps: float = 100.0) -> Trajectory:
@@ -74,7 +75,7 @@ def process_cpu_s(pid: int) -> float:
 def play_both(robots, ports, rates: dict[str, float], seconds: float) -> tuple[dict, float, float]:
     """Both robots in one run (shared start, each bus at its own rate); returns telemetry per
     robot, wall seconds and CPU seconds of this process."""
-    opts = PlayOptions(settings=StreamSettings(min_move_s=0.3, realtime=REALTIME), rates=rates,
+    opts = PlayOptions(settings=StreamSettings(min_move_s=0.3, realtime=REALTIME, sdk_tick=SDK_TICK), rates=rates,
                        status=False, handle_signals=False)
     wall0, cpu0 = time.monotonic(), time.process_time()
     rep = play_trajectory(sine_trajectory(robots, seconds), ports, robots, opts)
@@ -87,9 +88,11 @@ def main() -> None:
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--sweep-seconds", type=float, default=3.0)
     ap.add_argument("--realtime", action="store_true", help="control threads at real-time priority")
+    ap.add_argument("--sdk-tick", action="store_true",
+                    help="per-tick goal write and position read through the SDKs (for comparison)")
     args = ap.parse_args()
-    global REALTIME
-    REALTIME = args.realtime
+    global REALTIME, SDK_TICK
+    REALTIME, SDK_TICK = args.realtime, args.sdk_tick
 
     robots = [load_robot(n) for n in ROBOTS]
     procs, ports = [], {}
@@ -100,7 +103,8 @@ def main() -> None:
     try:
         print(f"bus streaming bench — {os.cpu_count()} CPU(s), load average before start "
               f"{os.getloadavg()[0]:.2f}, emulators with 1 Mbps wire timing, both buses at once, "
-              f"control threads {'SCHED_FIFO' if REALTIME else 'normal priority'}\n")
+              f"control threads {'SCHED_FIFO' if REALTIME else 'normal priority'}, per-tick transactions "
+              f"{'through the SDKs' if SDK_TICK else 'by TickLink'}\n")
         emu_cpu0 = sum(process_cpu_s(p.pid) for p in procs)
         res, wall, cpu = play_both(robots, ports, {r.name: 100.0 for r in robots}, args.seconds)
         emu_cpu = sum(process_cpu_s(p.pid) for p in procs) - emu_cpu0
@@ -136,6 +140,7 @@ def main() -> None:
         for name, lim in limits.items():
             print(f"   {name:9s} highest sustained rate {best[name]:.0f} Hz = {100 * best[name] / lim:.0f} % "
                   f"of its {lim:.0f} Hz wire-time limit (target ≥ 80 %)")
+        print(f"   load average after the run {os.getloadavg()[0]:.2f}")
     finally:
         for proc in procs:
             proc.terminate()
