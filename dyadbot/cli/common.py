@@ -97,3 +97,16 @@ def render_outputs(traj, video: Path | None, plot: Path | None, motion=None, fps
 
         plot_trajectory(traj, plot, robots=robots_of(traj))
         print(f"wrote {plot}")
+
+
+def finish_on_hardware(traj, report, args) -> int:
+    """After a check: stream to the `--port`s if any (only when the check passed, or with
+    --force), and return the command's exit code (0 pass, 1 check failed)."""
+    if getattr(args, "port", None):
+        if not report.passed and not getattr(args, "force", False):
+            raise InputError("the MuJoCo check failed (see above); refusing to drive hardware. "
+                             "Fix the motion or pass --force if you are sure")
+        from dyadbot.cli.bus_commands import play_on_ports
+
+        return play_on_ports(traj, args.port, args)
+    return 0 if report.passed else 1

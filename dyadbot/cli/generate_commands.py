@@ -7,6 +7,7 @@ from pathlib import Path
 
 from dyadbot.cli.common import (
     command,
+    finish_on_hardware,
     output_path,
     rate_arg,
     render_outputs,
@@ -115,14 +116,7 @@ def cmd_run(args) -> int:
         print(f"wrote {traj_out}")
     report = run_check(traj, False, report_path)
     render_outputs(traj, video, None, motion, size=size, progress=not args.quiet)
-    if args.port:
-        if not report.passed and not args.force:
-            raise InputError("the MuJoCo check failed (see above); refusing to drive hardware. "
-                             "Fix the motion or pass --force if you are sure")
-        from dyadbot.cli.bus_commands import play_on_ports
-
-        return play_on_ports(traj, args.port, args)
-    return 0 if report.passed else 1
+    return finish_on_hardware(traj, report, args)
 
 
 # --- registration --------------------------------------------------------------------------

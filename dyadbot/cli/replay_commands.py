@@ -8,6 +8,7 @@ from pathlib import Path
 
 from dyadbot.cli.common import (
     command,
+    finish_on_hardware,
     load_trajectory,
     output_path,
     rate_arg,
@@ -16,7 +17,6 @@ from dyadbot.cli.common import (
     run_check,
     size_arg,
 )
-from dyadbot.errors import InputError
 from dyadbot.robot import available_robots, load_robot
 
 DEFAULT_ROBOTS = "desk-dxl,desk-sts"
@@ -120,14 +120,7 @@ def cmd_replay(args) -> int:
     report = run_check(traj, args.json, report_path)
     render_outputs(traj, video, plot, motion if args.stick_figures else None, size=size,
             progress=not args.quiet)
-    if args.port:
-        if not report.passed and not args.force:
-            raise InputError("the MuJoCo check failed (see above); refusing to drive hardware. "
-                             "Fix the motion or pass --force if you are sure")
-        from dyadbot.cli.bus_commands import play_on_ports
-
-        return play_on_ports(traj, args.port, args)
-    return 0 if report.passed else 1
+    return finish_on_hardware(traj, report, args)
 
 
 def cmd_demo(args) -> int:
