@@ -135,23 +135,15 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
                                  st.settings.dt) for st in streamers}
     warnings = [w for rb in opened for w in rb.bus.warnings]
     with _signals(control, opts.handle_signals):
+        armed: list[RobotStreamer] = []
         try:
-            armed: list[RobotStreamer] = []
             for st in streamers:
                 armed.append(st)
                 st.arm()
-        except BaseException:
-            for st in armed:
-                with contextlib.suppress(Exception):
-                    st.torque_off()
-            for rb in opened:
-                rb.close()
-            raise
-        try:
             if callable(opts.on_armed):
                 opts.on_armed(streamers)
-        except BaseException:
-            for st in streamers:
+        except BaseException:  # nothing has moved yet: torque off what was armed, close, re-raise
+            for st in armed:
                 with contextlib.suppress(Exception):
                     st.torque_off()
             for rb in opened:
