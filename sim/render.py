@@ -48,11 +48,14 @@ def render_video(traj: Trajectory, out_path: str | os.PathLike,
                  robots: list[RobotDescription] | None = None,
                  motion: DyadMotion | None = None, fps: float = 30, size: tuple[int, int] = (640, 360),
                  progress: bool = True, simulated: bool = False,
-                 spacing: float = DEFAULT_SPACING) -> Path:
+                 spacing: float = DEFAULT_SPACING,
+                 audio: str | os.PathLike | None = None) -> Path:
     """Write an MP4 of `traj` (and the people of `motion`) to `out_path`, atomically.
 
     `size` is the whole frame (width, height), even numbers; with `motion`, people take
-    the left half and robots the right. Returns the output path.
+    the left half and robots the right. `audio` (a sound file, e.g. the conversation the
+    motion was generated from) becomes the video's sound track, cut to the video's length.
+    Returns the output path.
     """
     out = Path(out_path)
     width, height = _check_size(size)
@@ -60,6 +63,8 @@ def render_video(traj: Trajectory, out_path: str | os.PathLike,
         raise InputError(f"{out}: video must end in {', '.join(VIDEO_SUFFIXES)}")
     if not (np.isfinite(fps) and 1 <= fps <= 240):
         raise InputError(f"video fps must be between 1 and 240, got {fps}")
+    if audio is not None and not Path(audio).is_file():
+        raise InputError(f"{audio}: sound track not found")
     matched = match_tracks(traj, robots)
     scene = build_scene([mt.robot for mt in matched], spacing=spacing)
     command = np.concatenate([mt.positions for mt in matched], axis=1)
@@ -78,10 +83,12 @@ def render_video(traj: Trajectory, out_path: str | os.PathLike,
         bar = stack.enter_context(tqdm(total=n_frames, unit="frame", desc="render", delay=0.5,
                                        disable=not (progress and sys.stderr.isatty())))
         tmp = stack.enter_context(atomic_output(out))
+        sound = {} if audio is None else {"audio_path": str(audio), "audio_codec": "aac"}
         writer = stack.enter_context(contextlib.closing(imageio.get_writer(
             str(tmp), format="FFMPEG", mode="I", fps=fps, codec="libx264",
             pixelformat="yuv420p", macro_block_size=2, quality=7,
-            output_params=["-preset", "veryfast"], ffmpeg_log_level="error")))
+            output_params=["-preset", "veryfast", "-shortest"], ffmpeg_log_level="error",
+            **sound)))
         for k in range(n_frames):
             frame = robots_panel.render(qpos[k])
             if people is not None:

@@ -85,12 +85,12 @@ def run_check(traj, as_json: bool, report_path: Path | None):
 
 
 def render_outputs(traj, video: Path | None, plot: Path | None, motion=None, fps=30.0,
-            size=(640, 360), progress=True) -> None:
+            size=(640, 360), progress=True, audio=None) -> None:
     if video:
         from sim.render import render_video
 
         render_video(traj, video, robots=robots_of(traj), motion=motion, fps=fps, size=size,
-                     progress=progress)
+                     progress=progress, audio=audio)
         print(f"wrote {video}")
     if plot:
         from sim.plot import plot_trajectory

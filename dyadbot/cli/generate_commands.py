@@ -5,6 +5,8 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from dyadbot.cli.common import (
     command,
     finish_on_hardware,
@@ -18,6 +20,7 @@ from dyadbot.cli.common import (
 from dyadbot.errors import InputError
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "default"
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples"
 
 
 # --- shared steps --------------------------------------------------------------------------
@@ -115,8 +118,64 @@ def cmd_run(args) -> int:
         traj.save(traj_out)
         print(f"wrote {traj_out}")
     report = run_check(traj, False, report_path)
-    render_outputs(traj, video, None, motion, size=size, progress=not args.quiet)
+    render_outputs(traj, video, None, motion, size=size, progress=not args.quiet,
+                   audio=args.conversation[0] if len(args.conversation) == 1 else None)
     return finish_on_hardware(traj, report, args)
+
+
+def cmd_demo(args) -> int:
+    """The README's first command: the bundled conversation → generated motion → robots."""
+    import time
+
+    from retarget import retarget_motion
+
+    t0 = time.perf_counter()
+    out = Path(args.output)
+    if out.exists() and not out.is_dir():
+        raise InputError(f"{out}: exists and is not a folder")
+    size = size_arg(args.size)
+    robots = robots_arg("desk-dxl,desk-sts")
+    audio = None
+    if args.scripted:
+        from dyadbot.demo_motion import scripted_exchange
+
+        motion = scripted_exchange(duration=args.duration)
+        print(f"scripted exchange: {motion.duration:.1f} s, two people")
+    else:
+        args.conversation = [str(EXAMPLE / "conversation.wav")]
+        args.words_a, args.words_b = (str(EXAMPLE / f"conversation_{w}.json") for w in "ab")
+        args.model, args.turns, args.style_from = None, None, None
+        args.temperature, args.top_k = 1.0, 0
+        conv, motion = _generate(args)
+        print(_summary(conv, motion))
+        print(_turn_summary(motion))
+        audio = EXAMPLE / "conversation.wav"
+    out.mkdir(parents=True, exist_ok=True)
+    motion.save(out / "demo_motion.npz")
+    traj, _ = retarget_motion(motion, robots)
+    traj.save(out / "demo_trajectory.npz")
+    report = run_check(traj, False, out / "demo_check.json")
+    render_outputs(traj, out / "demo.mp4", out / "demo_joints.png", motion, size=size,
+                   progress=not args.quiet, audio=audio)
+    verdict = "PASS" if report.passed else "FAIL"
+    print(f"demo written to {out}/ in {time.perf_counter() - t0:.1f} s: demo.mp4 (people left, "
+          f"robots right{', with the conversation as sound' if audio else ''}), demo_joints.png, "
+          f"demo_motion.npz, demo_trajectory.npz, demo_check.json; check {verdict}")
+    return 0 if report.passed else 1
+
+
+def _turn_summary(motion) -> str:
+    """When the floor changed hands: frames where the one person speaking is not the last one."""
+    flags = np.asarray(motion.speaking)
+    swaps, holder = [], None
+    for k in np.flatnonzero(flags[0] != flags[1]):
+        who = 0 if flags[0, k] else 1
+        if holder is not None and who != holder:
+            swaps.append(k / motion.fps)
+        holder = who
+    if not swaps:
+        return "turns: no change of speaker"
+    return f"turns: {len(swaps)} changes of speaker, at " + ", ".join(f"{t:.1f}" for t in swaps) + " s"
 
 
 # --- registration --------------------------------------------------------------------------
@@ -158,3 +217,14 @@ def register(sub) -> None:
                    help="stream to hardware after a passing check, e.g. desk-dxl=/dev/ttyUSB0 "
                         "(repeatable)")
     p.add_argument("--force", action="store_true", help="drive hardware even when the check fails")
+
+    p = command(sub, "demo", "Run the bundled example conversation: generated motion on both robots, "
+                "to video.", "dyadbot demo -o demo_out", cmd_demo)
+    p.add_argument("-o", "--output", default="demo_out", help="folder for the results (default demo_out)")
+    p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    p.add_argument("--size", default="640x360", help="video size WxH (default 640x360)")
+    p.add_argument("--scripted", action="store_true",
+                   help="replay a scripted exchange made in code instead (no model, no audio)")
+    p.add_argument("--duration", type=float, default=8.0,
+                   help="seconds of the scripted exchange (default 8)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -1,10 +1,9 @@
-"""Sub-commands for recorded motion in simulation: robots, retarget, check, render, replay, demo."""
+"""Sub-commands for recorded motion in simulation: robots, retarget, check, render, replay."""
 
 from __future__ import annotations
 
 import json
 import sys
-from pathlib import Path
 
 from dyadbot.cli.common import (
     command,
@@ -123,24 +122,6 @@ def cmd_replay(args) -> int:
     return finish_on_hardware(traj, report, args)
 
 
-def cmd_demo(args) -> int:
-    from dyadbot.demo_motion import scripted_exchange
-    from retarget import retarget_motion
-
-    out = Path(args.output)
-    out.mkdir(parents=True, exist_ok=True)
-    motion = scripted_exchange(duration=args.duration)
-    motion.save(out / "demo_motion.npz")
-    robots = robots_arg(DEFAULT_ROBOTS)
-    traj, _ = retarget_motion(motion, robots)
-    traj.save(out / "demo_trajectory.npz")
-    report = run_check(traj, False, out / "demo_check.json")
-    render_outputs(traj, out / "demo.mp4", out / "demo_joints.png", motion, size=size_arg(args.size),
-            progress=not args.quiet)
-    print(f"demo written to {out}/ (motion, trajectory, check report, video, plot)")
-    return 0 if report.passed else 1
-
-
 # --- registration --------------------------------------------------------------------------
 
 def _motion_args(p) -> None:
@@ -196,10 +177,3 @@ def register(sub) -> None:
     p.add_argument("--port", action="append", metavar="ROBOT=PATH",
                    help="stream to hardware after a passing check, e.g. desk-dxl=/dev/ttyUSB0 (repeatable)")
     p.add_argument("--force", action="store_true", help="drive hardware even when the check fails")
-
-    p = command(sub, "demo", "Run the bundled example: a scripted two-person exchange on both robots, to video.",
-                "dyadbot demo -o demo_out", cmd_demo)
-    p.add_argument("-o", "--output", default="demo_out", help="folder for the results (default demo_out)")
-    p.add_argument("--duration", type=float, default=8.0, help="seconds of conversation (default 8)")
-    p.add_argument("--size", default="640x360", help="video size WxH (default 640x360)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
