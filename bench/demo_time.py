@@ -1,4 +1,4 @@
-"""Wall time of `dyadbot demo` end to end, video included (target ≤ 60 s).
+"""Wall time of `dyadbot demo` end to end: bundled conversation → generate → retarget → check → video (target ≤ 60 s).
 
 Runs the installed command in a fresh process, as a user would after ./scripts/demo.sh, and
 prints the wall time; the baseline in the same process is `dyadbot --version` (interpreter

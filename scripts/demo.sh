@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set up dyadbot in a local virtual environment (once) and run the bundled example:
-# a scripted two-person exchange replayed on both robots in MuJoCo, to demo_out/demo.mp4.
+# the bundled two-person conversation → generated motion → both robots in MuJoCo → demo_out/demo.mp4.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/venv.sh
