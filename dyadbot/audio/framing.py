@@ -47,9 +47,10 @@ def power_spectrogram(y: np.ndarray, sr: int, n_frames: int, fps: float,
     padded[half:half + y.size] = y
     offsets = np.arange(n_fft, dtype=np.int64)
     win = _window(n_fft)
+    workers = -1 if n_frames >= 512 else 1  # threads only pay off on long inputs
     out = np.empty((n_frames, n_fft // 2 + 1), dtype=np.float32)
     for s in range(0, n_frames, _CHUNK):
         frames = padded[centres[s:s + _CHUNK, None] + offsets[None, :]] * win
-        spec = scipy.fft.rfft(frames, axis=1, workers=-1)
+        spec = scipy.fft.rfft(frames, axis=1, workers=workers)
         out[s:s + _CHUNK] = spec.real ** 2 + spec.imag ** 2
     return out

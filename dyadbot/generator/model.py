@@ -114,7 +114,17 @@ class GeneratorModel:
 
 
 def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel:
-    """Open and check a model directory made by `dyadbot export`."""
+    """Open and check a model directory made by `dyadbot export`.
+
+    `threads` (0 = the libraries' choice) is each onnxruntime session's thread count and
+    also caps this process's numpy/scipy BLAS and OpenMP thread pools: the generator runs
+    many small matrix products per step, and on a busy 2-core machine a multi-threaded BLAS
+    made a streaming push 3–4 times slower (docs/generator.md).
+    """
+    if threads:
+        from threadpoolctl import threadpool_limits
+
+        threadpool_limits(limits=int(threads))
     root = Path(model_dir)
     if not root.is_dir():
         raise ModelDirError(f"{root}: no such model folder; give a folder made by `dyadbot export`")
