@@ -1,7 +1,8 @@
 """`RobotStreamer`: the control loop of one robot on one bus.
 
 Lifecycle: `read_start_pose` (two agreeing reads, inside the limits) → `arm` (servo-side
-caps, goal = present, torque on) → `run(clock, plan)`: every tick take the planned target,
+caps, goal = present, torque on) → `run(clock, plan)`: every tick take the planned target (a whole `Plan`, or a
+`dyadbot.bus.feed.GoalFeed` filled while it runs),
 pass it through the `Limiter`, sync-write the goals, sync-read the present positions (with
 retries while the tick has time), check one servo's health, and watch for persistent
 faults. Every way out of `run` — the plan's end, a stop request, a fault, a lost port, an
@@ -63,6 +64,22 @@ class Plan:
         pos = np.vstack([startup, trajectory])
         vel = np.vstack([np.zeros((1, pos.shape[1])), np.diff(pos, axis=0) / dt])
         return cls(pos, vel, n0)
+
+    # what the control loop asks of a plan (`dyadbot.bus.feed.GoalFeed` answers the same)
+    @property
+    def n_ticks(self) -> int | None:
+        """Ticks in the plan (None: not known in advance)."""
+        return len(self.positions)
+
+    def ended(self, k: int) -> bool:
+        return k >= len(self.positions)
+
+    def target(self, k: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """Target position and velocity of tick k (asked again for the same k: same answer)."""
+        return self.positions[k], self.velocities[k]
+
+    def sent(self, k: int, at: float) -> None:
+        """Tick k's goals left at `at` (monotonic seconds)."""
 
 
 @dataclass
@@ -174,8 +191,9 @@ class RobotStreamer:
     def run(self, clock: DeadlineClock, plan: Plan, q_start: np.ndarray) -> RobotResult:
         res = self.result
         res.trajectory_start = plan.start
-        res.trajectory_ticks = len(plan.positions) - plan.start
-        self.total_s = len(plan.positions) * clock.dt
+        n = plan.n_ticks
+        res.trajectory_ticks = 0 if n is None else n - plan.start
+        self.total_s = 0.0 if n is None else n * clock.dt
         tighten_timer_slack()
         if self.settings.realtime and not request_realtime():
             self.result.warnings.append("no real-time priority granted (needs root or CAP_SYS_NICE)")
@@ -208,9 +226,9 @@ class RobotStreamer:
         def step_ahead() -> None:
             nonlocal ahead
             nxt = k + 1
-            if stop_mode is None and self.control.mode is None and nxt < len(plan.positions):
+            if stop_mode is None and self.control.mode is None and not plan.ended(nxt):
                 state = self.limiter.state()
-                cmd = self.limiter.step(plan.positions[nxt], plan.velocities[nxt])
+                cmd = self.limiter.step(*plan.target(nxt))
                 ahead = (nxt, state, cmd, self._goals(cmd))
         while True:
             k_run, t_start = clock.wait(k)
@@ -230,7 +248,7 @@ class RobotStreamer:
             if ahead is not None and early is None:
                 self.limiter.restore(ahead[1])  # the early command is void: undo its step
             ahead = None
-            if stop_mode is None and wanted is None and k >= len(plan.positions):
+            if stop_mode is None and wanted is None and plan.ended(k):
                 res.completed = True
                 wanted = REST
                 res.stop_reason = "end of trajectory"
@@ -241,7 +259,7 @@ class RobotStreamer:
                 stop_pos, stop_vel = self._stop_plan(stop_mode)
                 settle_until = None
             if stop_mode is None:
-                target, velocity = plan.positions[k], plan.velocities[k]
+                target, velocity = plan.target(k)
             elif k - stop_k0 < len(stop_pos):
                 target, velocity = stop_pos[k - stop_k0], stop_vel[k - stop_k0]
             else:  # the stop move is over: hold its last point
@@ -264,6 +282,8 @@ class RobotStreamer:
                 done = stop_mode == HOLD or time.monotonic() >= settle_until or self._settled(stop_pos[-1])
             # goals and the read request leave together, in one write
             sent_at = self._write_goals(goals, read=not (faulted or done))
+            if stop_mode is None:
+                plan.sent(k, sent_at)
             if done:
                 return
 
