@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "dyadbot.cli.corpus_commands",
     "dyadbot.cli.train_commands",
     "dyadbot.cli.generate_commands",
+    "dyadbot.cli.evaluate_commands",
 )
 
 EXIT_INPUT = 2

@@ -1,4 +1,4 @@
-"""Sub-commands `dyadbot train {vqvae,face,transformer}` and `dyadbot export`.
+"""Sub-commands `dyadbot train {vqvae,face,transformer,fgd}` and `dyadbot export`.
 
 torch is imported only inside the command functions, so `dyadbot --help` works without it;
 without torch (or onnx/onnxruntime for export) a command says in one line what to install.
@@ -136,6 +136,38 @@ def cmd_train_transformer(args) -> int:
     return 0
 
 
+def cmd_train_fgd(args) -> int:
+    _need("torch", "onnx", "onnxruntime")
+    import torch
+
+    from dyadbot.training.fgd import FgdConfig, export_extractor, train_fgd
+
+    if args.threads is not None:
+        if args.threads < 1:
+            raise InputError(f"--threads must be >= 1, got {args.threads}")
+        torch.set_num_threads(args.threads)
+    if args.steps is not None and args.steps < 1:
+        raise InputError(f"--steps must be >= 1, got {args.steps}")
+    if args.seed < 0:
+        raise InputError(f"--seed must be >= 0, got {args.seed}")
+    export = Path(args.export) if args.export else None
+    if export is not None and not (export.parent if str(export.parent) else Path(".")).is_dir():
+        raise InputError(f"--export {export}: folder {export.parent} does not exist; create it first")
+    cfg = FgdConfig(seed=args.seed, **({"steps": args.steps} if args.steps else {}))
+    clips = _clips(args, audio=False)
+    result = train_fgd(cfg, clips, Path(args.output), str(args.data), args.resume,
+                       not args.no_progress, args.device)
+    _report("fgd", result)
+    if export is not None:
+        m = export_extractor(result.run_dir, export)
+        rec = m["reconstruction"]
+        print(f"fgd extractor: held-out reconstruction {rec['val_rec_rad']:.4f} rad mean joint "
+              f"error (mean pose: {rec['val_mean_pose_rad']:.4f} rad); ONNX parity "
+              f"{m['parity_max_abs']:.2g}")
+        print(f"wrote {export / 'manifest.json'}")
+    return 0
+
+
 def _vq_paths(items: list[str]) -> dict[str, Path]:
     """--vq values: STREAM=RUN items, run folders/checkpoints, or a folder of stream folders."""
     from dyadbot.training import checkpoint as ck
@@ -225,6 +257,19 @@ def register(sub) -> None:
     p.add_argument("--vq", nargs="+", metavar="RUN", default=[],
                    help="trained VQ-VAEs: STREAM=RUN items, run folders or checkpoints, or the "
                         "folder `train vqvae --stream all` wrote")
+    p = command(tsub, "fgd", "train the motion autoencoder whose latent codes `dyadbot evaluate` "
+                "compares (Fréchet Gesture Distance)",
+                "dyadbot train fgd --data corpus -o runs/fgd --export dyadbot/models/fgd",
+                cmd_train_fgd)
+    p.add_argument("--data", required=True, help="corpus folder, folder of .npz, or one .npz")
+    p.add_argument("-o", "--output", required=True, help="run folder (checkpoints, logs, plot)")
+    p.add_argument("--export", metavar="DIR", help="then write encoder.onnx + manifest.json here")
+    p.add_argument("--steps", type=int, help="total optimiser steps (default 3000)")
+    p.add_argument("--seed", type=int, default=0, help="seed (default 0)")
+    p.add_argument("--resume", action="store_true", help="continue the run in -o from its newest checkpoint")
+    p.add_argument("--device", default="auto", help="auto (GPU if any), cpu, cuda or cuda:N")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--threads", type=int, help="torch CPU threads (1 is fastest on a busy machine)")
     p = command(sub, "export", "export trained checkpoints to an ONNX model folder",
                 "dyadbot export runs/vq runs/face runs/transformer -o model", cmd_export)
     p.add_argument("checkpoints", nargs="+",
