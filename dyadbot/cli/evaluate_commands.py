@@ -8,15 +8,29 @@ from __future__ import annotations
 
 import json
 import shlex
-import sys
 from pathlib import Path
 
 from dyadbot.cli.common import command, output_path
 from dyadbot.errors import InputError
 
 
-def _command_line(argv: list[str]) -> str:
-    return "dyadbot " + " ".join(shlex.quote(a) for a in argv)
+def _command_line(args) -> str:
+    """The command that reproduces these tables (options left at their defaults omitted)."""
+    parts = ["dyadbot", "evaluate"]
+    for m in args.model or []:
+        parts += ["--model", m]
+    parts += ["--data", args.data]
+    for flag, value, default in (
+            ("--train-data", args.train_data, None), ("--seeds", args.seeds, 1),
+            ("--seed", args.seed, 0), ("--temperature", args.temperature, 1.0),
+            ("--top-k", args.top_k, 0), ("--fgd", args.fgd, None),
+            ("--edit-clips", args.edit_clips, 6), ("--max-clips", args.max_clips, None),
+            ("--cache", args.cache, None), ("-o", args.output, None), ("--json", args.json, None)):
+        if value != default:
+            parts += [flag, f"{value:g}" if isinstance(value, float) else str(value)]
+    parts += [flag for flag, on in (("--no-words", args.no_words),
+                                    ("--baselines-only", args.baselines_only)) if on]
+    return " ".join(shlex.quote(str(p)) for p in parts)
 
 
 def cmd_evaluate(args) -> int:
@@ -37,7 +51,7 @@ def cmd_evaluate(args) -> int:
         words=not args.no_words, cache=Path(args.cache) if args.cache else None,
         max_clips=args.max_clips, progress=not args.quiet)
     result = evaluate(settings)
-    text = markdown(result, _command_line(sys.argv[1:]) if args.record_command else None)
+    text = markdown(result, _command_line(args) if args.record_command else None)
     print(text)
     if out_md:
         with atomic_output(out_md) as tmp:
