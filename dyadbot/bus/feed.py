@@ -10,7 +10,8 @@ Every tick the control loop asks for its target (`target(k)`):
   played late, never bunched up: nothing bursts when compute falls behind);
 - a tick whose goal is missing (compute behind, or no motion yet) blends, over `blend_s`,
   from the last goal to a calm idle motion around the rest pose, and back to the motion
-  when goals come again; each such episode is an event ("idle", then "resumed").
+  when goals come again; a gap that lasts `announce_s` is an event ("idle", then
+  "resumed" when it caught up); shorter gaps are only counted.
 
 The streamer still passes every target through its limiter, so the caps hold whatever the
 feed asks. `close()` marks the end: once the last goal has played the run ends (ease to rest,
@@ -43,16 +44,20 @@ class FeedStats:
     goals_in: int = 0
     goals_played: int = 0
     goals_late: int = 0  # dropped: they came after their tick
+    goals_repeated: int = 0  # played twice while the delay grew
     goals_overflow: int = 0  # dropped: the queue was full
     idle_ticks: int = 0  # ticks without a goal after motion had started
-    idle_episodes: int = 0
+    idle_episodes: int = 0  # stretches of ticks without a goal
+    idle_announced: int = 0  # of those, the ones that lasted `announce_s` (an "idle" event)
     lead_s: list[float] = field(default_factory=list)  # per chunk: due time of its first goal − arrival
 
     def as_dict(self) -> dict:
         lead = np.array(self.lead_s[-1000:]) * 1e3
         return {"goals_in": self.goals_in, "goals_played": self.goals_played,
-                "goals_late": self.goals_late, "goals_overflow": self.goals_overflow,
+                "goals_late": self.goals_late,
+                "goals_repeated": self.goals_repeated, "goals_overflow": self.goals_overflow,
                 "idle_ticks": self.idle_ticks, "idle_episodes": self.idle_episodes,
+                "idle_announced": self.idle_announced,
                 "lead_min_ms": round(float(lead.min()), 1) if lead.size else None,
                 "lead_p50_ms": round(float(np.median(lead)), 1) if lead.size else None}
 
@@ -63,7 +68,7 @@ def _smoothstep(a: float) -> float:
 
 class GoalFeed:
     def __init__(self, startup: np.ndarray, idle: Callable[[float], np.ndarray], dt: float,
-                 capacity: int = 1000, blend_s: float = 0.4,
+                 capacity: int = 1000, blend_s: float = 0.4, announce_s: float = 0.1,
                  on_event: Callable[[FeedEvent], None] | None = None,
                  on_answer: Callable[[object, float], None] | None = None):
         self.startup = np.asarray(startup, float)
@@ -71,7 +76,7 @@ class GoalFeed:
         self.vstartup = np.vstack([np.zeros((1, self.startup.shape[1])),
                                    np.diff(self.startup, axis=0) / dt])
         self.idle, self.dt = idle, float(dt)
-        self.capacity, self.blend_s = int(capacity), float(blend_s)
+        self.capacity, self.blend_s, self.announce_s = int(capacity), float(blend_s), float(announce_s)
         self.on_event, self.on_answer = on_event, on_answer
         self.stats = FeedStats()
         self.events: list[FeedEvent] = []
@@ -82,6 +87,9 @@ class GoalFeed:
         self._answers: dict[int, object] = {}  # tick → tag whose first played goal it carries
         self._clock_t0: float | None = None
         self._origin: float | None = None  # wall time goal 0 is due
+        self._origin_target: float | None = None
+        self._slew: float | None = None
+        self._played = -1  # index of the last goal played
         self._closed = False
         self._last_index: int | None = None  # highest goal index received
         self._current = -(10**9)  # goal index of the latest tick asked for
@@ -91,6 +99,7 @@ class GoalFeed:
         self._hold: np.ndarray | None = None
         self._started = False  # a goal has played
         self._starved_since: float | None = None
+        self._announced = False
 
     @classmethod
     def startup_to_idle(cls, q_start: np.ndarray, idle: Callable[[float], np.ndarray],
@@ -104,10 +113,17 @@ class GoalFeed:
         """The control clock's start (tick k is due at t0 + k·dt)."""
         self._clock_t0 = float(t0)
 
-    def set_origin(self, t: float) -> None:
-        """Goal 0 is due at wall time `t` (monotonic seconds)."""
+    def set_origin(self, t: float, slew: float | None = None) -> None:
+        """Goal 0 is due at wall time `t` (monotonic seconds). With `slew` (seconds per
+        second, e.g. 0.02) the due times move there gradually — the motion plays that much
+        slower or faster meanwhile (a goal is repeated or skipped now and then) — instead of
+        jumping."""
         with self._lock:
-            self._origin = float(t)
+            if self._origin is None or slew is None:
+                self._origin = self._origin_target = float(t)
+            else:
+                self._origin_target = float(t)
+            self._slew = slew
 
     def due(self, index: int) -> float | None:
         return None if self._origin is None else self._origin + index * self.dt
@@ -159,6 +175,19 @@ class GoalFeed:
             return None
         return int(round((self._clock_t0 + k * self.dt - self._origin) / self.dt))
 
+    def _follow_origin(self, k: int) -> None:
+        if self._slew is None or self._origin_target == self._origin:
+            return
+        ticks = 1 if self._k_last is None else max(1, k - self._k_last)
+        step = self._slew * self.dt * ticks
+        d = self._origin_target - self._origin
+        self._origin += max(-step, min(step, d))
+
+    @property
+    def delay_origin(self) -> float | None:
+        """The due time of goal 0 now in force (it follows `set_origin` at its slew)."""
+        return self._origin
+
     def ended(self, k: int) -> bool:
         with self._lock:
             if not self._closed or k < self.start:
@@ -180,18 +209,25 @@ class GoalFeed:
             self._cache[k] = out
             for old in [x for x in self._cache if x < k - 4]:
                 del self._cache[old]
+            for old in [x for x in self._answers if x < k - 50]:  # never sent (a stop)
+                del self._answers[old]
             return out
 
     def _live_target(self, k: int) -> tuple[np.ndarray, np.ndarray]:
+        self._follow_origin(k)
         i = self._index(k)
         goal = None
-        if i is not None:
+        if i is not None and i == self._played and self._hold is not None:
+            goal = self._hold  # the delay grew by a tick: this goal plays once more
+            self.stats.goals_repeated += 1
+        elif i is not None:
             self._current = max(self._current, i)
             while self._goals and self._goals[0][0] < i:
                 self._goals.popleft()
                 self.stats.goals_late += 1
             if self._goals and self._goals[0][0] == i:
                 goal = self._goals.popleft()[1]
+                self._played = i
             while self._chunks and self._chunks[0][1] <= i:
                 self._chunks.popleft()
             if goal is not None and self._chunks and self._chunks[0][0] <= i and not self._chunks[0][3]:
@@ -205,7 +241,9 @@ class GoalFeed:
             self._alpha = min(1.0, self._alpha + step)
             self._hold = goal
             if self._starved_since is not None:
-                self._event(now, "resumed", f"motion resumed after {now - self._starved_since:.2f} s of idle motion")
+                if self._announced:
+                    self._event(now, "resumed", f"caught up: motion resumed after "
+                                f"{now - self._starved_since:.2f} s")
                 self._starved_since = None
             self._started = True
         else:
@@ -215,11 +253,13 @@ class GoalFeed:
                 self.stats.idle_ticks += 1
                 if self._starved_since is None:
                     self._starved_since = now
+                    self._announced = False
                     self.stats.idle_episodes += 1
-                    newest = self._goals[-1][0] if self._goals else self._last_index
-                    behind = "" if newest is None or i is None else f" ({(i - newest) * self.dt * 1e3:.0f} ms behind)"
-                    self._event(now, "idle", "compute fell behind: no motion for tick"
-                                f"{behind}; blending to idle motion")
+                if not self._announced and now - self._starved_since >= self.announce_s:
+                    self._announced = True
+                    self.stats.idle_announced += 1
+                    self._event(now, "idle", "compute fell behind: no motion for "
+                                f"{(now - self._starved_since) * 1e3:.0f} ms; blending to the idle motion")
         idle = np.asarray(self.idle(k * self.dt), float)
         base = goal if goal is not None else (self._hold if self._hold is not None else idle)
         w = _smoothstep(self._alpha)

@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "dyadbot.cli.train_commands",
     "dyadbot.cli.generate_commands",
     "dyadbot.cli.evaluate_commands",
+    "dyadbot.cli.live_commands",
 )
 
 EXIT_INPUT = 2

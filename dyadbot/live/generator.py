@@ -22,7 +22,7 @@ from dyadbot.generator.streaming import Streamer
 from dyadbot.generator.vad import VadSettings
 from dyadbot.live.engine import LiveEngine
 
-DEFAULT_PITCH_MARGIN_S = 0.02
+DEFAULT_PITCH_MARGIN_S = 0.0  # measured: 0 to 0.1 s changes voicing on 0.05 % of frames
 
 
 @dataclass(frozen=True)
@@ -87,6 +87,15 @@ class LiveGenerator:
             self.pushed = upto
             self.next_step = max(self.next_step + 1, self.engine.cond_next)
         return out, self.pushed
+
+    def warm_up(self, seconds: float = 1.5) -> None:
+        """Run a throwaway generator over quiet noise, so that the first real step does not
+        pay for imports and first graph runs (seconds, with the GIL held) while robots move."""
+        other = LiveGenerator(self.model, self.streamer.settings, self.sr, self.channels,
+                              self.streamer.vad_settings, (self.right - self.model.feature_config.n_fft // 2) / self.fs)
+        noise = np.random.default_rng(0).normal(0, 1e-3, (self.channels, int(seconds * self.sr)))
+        other.push(noise.astype(np.float32))
+        other.finish()
 
     def finish(self) -> list[MotionWindow]:
         out = self.streamer.push(self.pending) if self.pending.shape[1] else []
