@@ -156,3 +156,18 @@ def test_bad_input_is_one_line_exit_2_and_no_output(capsys, tmp_path, corpus, ti
         assert not list(tmp_path.glob(f".{out.stem}*")), name
     code, _, err = run(capsys, "evaluate", "--model", model, "--data", corpus, "-o", tmp_path / "t.txt")
     assert code == 2 and "ending in .md" in err
+
+
+def test_evaluate_on_the_real_beat2_recording(capsys, tmp_path, beat2_npz, tiny_model):  # noqa: F811
+    """A BEAT2 folder is speaker-only data: the mono recording is generated as "A talks"
+    and A is scored against the real motion; only the speaker table is written."""
+    js = tmp_path / "beat2.json"
+    code, out, err = run(capsys, "evaluate", "--model", tiny_model / "model", "--data",
+                         beat2_npz.parent, "--json", js, "--quiet")
+    assert code == 0, err
+    assert "### Speaker" in out and "### Listener" not in out
+    rows = {r["label"]: r for r in json.loads(js.read_text())["rows"]}
+    full, gt = rows["full"]["speaker"], rows["ground truth"]["speaker"]
+    assert full["fgd"] > 0 and full["fd_pose"] > 0 and 0 <= full["bc"] <= 1
+    assert gt["var_time"] > 0.05  # a real lecturer moves
+    assert rows["full"]["listener"]["fgd"] is None

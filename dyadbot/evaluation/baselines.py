@@ -9,7 +9,8 @@
 - **mean pose** — one constant pose (per joint the rotation mean, `scipy` `Rotation.mean`,
   over every frame of every person of `--train-data`) and the mean expression.
 - **random training clip** — for each held-out clip a training clip drawn with a fixed seed,
-  its frames taken from the start (wrapping around if it is shorter), person p for person p.
+  its frames taken from the start (wrapping around if it is shorter), person p for person p
+  (for speaker-only data, the person who talks more in it).
   Its own speaking flags decide which of its frames are speaker or listener motion in the
   distribution metrics (FGD, FD, Var); the aligned metrics use the held-out flags.
 """
@@ -83,8 +84,11 @@ def random_clip(like: DyadMotion, train: TrainMotion, rng: np.random.Generator) 
         raise InputError(f"--train-data {train.folder}: motion at {m.fps:g} fps, the held-out "
                          f"clips are at {like.fps:g} fps")
     idx = np.arange(like.n_frames) % m.n_frames
-    return DyadMotion(m.fps, m.poses[:, idx], m.expressions[:, idx], m.trans[:, idx], m.betas,
-                      m.speaking[:, idx], m.names, f"random training clip {m.source}")
+    out = DyadMotion(m.fps, m.poses[:, idx], m.expressions[:, idx], m.trans[:, idx], m.betas,
+                     m.speaking[:, idx], m.names, f"random training clip {m.source}")
+    if like.n_people == 1:  # speaker-only data: the one who talks more in the drawn clip
+        out = out.person(int(np.argmax(out.speaking.mean(axis=1))))
+    return out
 
 
 def shifted(like: DyadMotion, seconds: float = SHIFT_S) -> DyadMotion:

@@ -19,6 +19,7 @@ from dyadbot.evaluation.correlation import LagCorrelation, ccc_columns, zscore
 from dyadbot.evaluation.extractor import FgdExtractor
 from dyadbot.evaluation.face import face_errors
 from dyadbot.evaluation.features import (
+    FACE_EXPR,
     arm_speed,
     face_vector,
     gesture_features,
@@ -35,6 +36,7 @@ from dyadbot.motion import DyadMotion
 FGD_HOP = 16  # frames between FGD windows
 TLCC_MAX_LAG_S = 2.0
 BODY_COLUMNS = L.pose_columns(L.UPPER_BODY)
+FACE_DIM = 3 + FACE_EXPR
 
 
 @dataclass
@@ -51,7 +53,7 @@ class Sample:
 class HeldOut:
     clip: CorpusClip
     masks: dict[str, np.ndarray]  # role → (2, T), from the ground-truth flags
-    onsets: tuple[np.ndarray, np.ndarray]  # each person's audio onsets inside their turns (s)
+    onsets: tuple[np.ndarray, ...]  # each person's audio onsets inside their turns (s)
 
     @property
     def motion(self) -> DyadMotion:
@@ -85,11 +87,11 @@ class Evaluator:
             masks = role_masks(c.motion.speaking)
             fps = c.motion.fps
             onsets = []
-            for p in range(2):
+            for p in range(c.motion.n_people):
                 t = beat.audio_onsets(c.audio[p], c.sr)
                 f = np.clip(np.round(t * fps).astype(int), 0, c.motion.n_frames - 1)
                 onsets.append(t[masks["speaker"][p][f]])
-            self.held.append(HeldOut(c, masks, (onsets[0], onsets[1])))
+            self.held.append(HeldOut(c, masks, tuple(onsets)))
         gt = [Sample(h.motion, h.motion.speaking) for h in self.held]
         self.ref = self.sets(gt)
         self.halves = (self.sets(gt, half=0), self.sets(gt, half=1))
@@ -111,7 +113,7 @@ class Evaluator:
             keep = np.ones(m.n_frames, bool)
             if half is not None:
                 keep[:] = (np.arange(m.n_frames) < m.n_frames // 2) == (half == 0)
-            for p in range(2):
+            for p in range(m.n_people):
                 g = gesture_poses(m.poses[p])
                 v = np.diff(g, axis=0) * fps
                 feats = None
@@ -165,8 +167,9 @@ class Evaluator:
         for h, s in zip(self.held, samples, strict=True):
             m, gt, fps = s.motion, h.motion, h.motion.fps
             set_masks = role_masks(s.set_speaking)
-            energy = [zscore(motion_energy(m.poses[p], fps)) for p in range(2)]
-            for p in range(2):
+            P = gt.n_people
+            energy = [zscore(motion_energy(m.poses[p], fps)) for p in range(P)]
+            for p in range(P):
                 g = gesture_poses(m.poses[p])
                 fv, fg = face_vector(m.poses[p], m.expressions[p]), face_vector(gt.poses[p], gt.expressions[p])
                 for r in ROLES:
@@ -182,21 +185,24 @@ class Evaluator:
                         face[r][1].append(fg[k])
                 speed = arm_speed(m.poses[p], fps)
                 bc_d.append(beat.beat_distances(h.onsets[p], beat.motion_beats(speed, fps)))
-                o = 1 - p
-                if energy[p] is not None and energy[o] is not None:
-                    lag.add(energy[p], energy[o], h.masks["speaker"][p])
-                nods.add(rules.event_times(h.clip.events, "phrase_end", o),
-                         rules.detect_nods(nod_signal(m.poses[p]), fps), h.masks["listener"][p], fps)
                 strokes.add(rules.event_times(h.clip.events, "gesture_stroke", p), speed,
                             h.masks["speaker"][p], fps)
+                if P == 2:
+                    o = 1 - p
+                    if energy[p] is not None and energy[o] is not None:
+                        lag.add(energy[p], energy[o], h.masks["speaker"][p])
+                    nods.add(rules.event_times(h.clip.events, "phrase_end", o),
+                             rules.detect_nods(nod_signal(m.poses[p]), fps),
+                             h.masks["listener"][p], fps)
         out["speaker"].bc = beat.bc_of_distances(np.concatenate(bc_d))
         for r in ROLES:
             out[r].var_time = tv[r].value()
             if not reference:
                 out[r].face_l2 = _pooled_mean(l2[r])
                 out[r].face_lvd = _pooled_mean(lvd[r])
-                out[r].ccc_body = ccc_columns(np.concatenate(body[r][0]), np.concatenate(body[r][1]))
-                out[r].ccc_face = ccc_columns(np.concatenate(face[r][0]), np.concatenate(face[r][1]))
+                out[r].ccc_body = ccc_columns(_cat(body[r][0], BODY_COLUMNS.size),
+                                              _cat(body[r][1], BODY_COLUMNS.size))
+                out[r].ccc_face = ccc_columns(_cat(face[r][0], FACE_DIM), _cat(face[r][1], FACE_DIM))
         peak, at = lag.peak()
         zero = lag.curve()[lag.max_lag]
         dyad = DyadMetrics(peak, at / self.fps if np.isfinite(peak) else float("nan"), float(zero))
@@ -209,7 +215,7 @@ class Evaluator:
         for r in ROLES:
             sv = SeedVariation()
             for i, h in enumerate(self.held):
-                for p in range(2):
+                for p in range(h.motion.n_people):
                     stack = np.stack([gesture_poses(s[i].motion.poses[p]) for s in seeds])
                     sv.add(stack, h.masks[r][p])
             out[r] = sv.value()

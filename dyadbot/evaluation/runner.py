@@ -6,6 +6,11 @@ training clip (with `train_data`), then each model, generated through the runtim
 `seed … seed + seeds − 1`, each clip's stereo audio.wav and (by default) its words.json.
 Emotion editing generates the first `edit_clips` clips again with the style of the held-out
 corpus's happy turns and of its sad turns (`style_vector` of those turns' audio).
+
+`data` may also be a BEAT2 folder (`<stem>.npz` + `<stem>.wav`, read by
+`dyadbot.corpus.iter_beat2`): one real speaker per clip, no listener. The mono recording is
+generated as "A talks, B listens" and A's motion is scored against the recording's motion
+(the speaker table only).
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dyadbot.corpus.dataset import CorpusClip, LoadReport, iter_clips
+from dyadbot.corpus.dataset import CorpusClip, LoadReport, iter_beat2, iter_clips
 from dyadbot.errors import InputError
 from dyadbot.evaluation import baselines as B
 from dyadbot.evaluation.extractor import load_extractor
@@ -70,20 +75,32 @@ class EvalSettings:
 
 # --- inputs ----------------------------------------------------------------------------
 
+def is_beat2_folder(folder: Path) -> bool:
+    return any(p.with_suffix(".wav").is_file() for p in folder.glob("*.npz"))
+
+
+def clip_audio(clip: CorpusClip) -> Path:
+    """The recording a clip's motion goes with."""
+    if clip.roles == ("speaker",):  # BEAT2: <stem>.wav beside <stem>.npz
+        return clip.folder / f"{clip.name}.wav"
+    return clip.folder / "audio.wav"
+
+
 def load_heldout(folder: Path, max_clips: int | None = None) -> list[CorpusClip]:
-    """The held-out clips; a folder without a usable clip, a one-person clip or a clip
+    """The held-out clips; a folder without a usable clip, a one-person corpus clip or a clip
     shorter than MIN_CLIP_S is an InputError (one line)."""
     if not folder.is_dir():
         raise InputError(f"--data {folder}: no such folder; give a held-out corpus folder made "
                          "by `dyadbot corpus synth` (other seed than the training corpus)")
     report = LoadReport()
-    clips = list(iter_clips(folder, report=report))
+    beat2 = is_beat2_folder(folder)
+    clips = list((iter_beat2 if beat2 else iter_clips)(folder, report=report))
     if not clips:
         why = f" ({report.reasons[0]})" if report.reasons else ""
         raise InputError(f"--data {folder}: no usable clip folder (motion.npz + audio.wav + "
                          f"words.json){why}; give a folder made by `dyadbot corpus synth`")
     for c in clips:
-        if c.motion.n_people != 2:
+        if c.motion.n_people != 2 and not beat2:
             raise InputError(f"{c.folder}: motion has {c.motion.n_people} person; evaluation "
                              "needs two-person clips (speaker and listener)")
         if c.duration < MIN_CLIP_S:
@@ -127,9 +144,10 @@ class Generator:
     def _key(self, entry: ModelEntry, clip: CorpusClip, seed: int, style_tag: str) -> str:
         h = hashlib.sha1()
         h.update((entry.path / "manifest.json").read_bytes())
-        if clip.folder not in self._audio_keys:
-            self._audio_keys[clip.folder] = hashlib.sha1((clip.folder / "audio.wav").read_bytes()).hexdigest()
-        h.update(f"{self._audio_keys[clip.folder]}|{seed}|{self.s.temperature}|{self.s.top_k}|"
+        audio = clip_audio(clip)
+        if audio not in self._audio_keys:
+            self._audio_keys[audio] = hashlib.sha1(audio.read_bytes()).hexdigest()
+        h.update(f"{self._audio_keys[audio]}|{seed}|{self.s.temperature}|{self.s.top_k}|"
                  f"{self.s.words}|{style_tag}".encode())
         return h.hexdigest()[:20]
 
@@ -145,16 +163,21 @@ class Generator:
         cached = None
         if self.s.cache is not None:
             cached = self.s.cache / f"{clip.name}_{self._key(entry, clip, seed, style_tag)}.npz"
-            if cached.is_file():
-                return align(DyadMotion.load(cached), clip.motion.n_frames)
-        conv = load_conversation(clip.folder / "audio.wav")
-        if self.s.words:
-            conv = dataclasses.replace(conv, words=tuple(list(w) for w in clip.words))
-        settings = GenerationSettings(SamplingSettings(self.s.temperature, self.s.top_k, seed), style=style)
-        motion = generate(entry.model, conv, settings)
-        if cached is not None:
-            self.s.cache.mkdir(parents=True, exist_ok=True)
-            motion.save(cached)
+        if cached is None or not cached.is_file():
+            conv = load_conversation(clip_audio(clip))
+            if self.s.words and clip.words and any(clip.words):
+                words = [list(w) for w in clip.words] + [None] * (2 - len(clip.words))
+                conv = dataclasses.replace(conv, words=tuple(words))
+            settings = GenerationSettings(SamplingSettings(self.s.temperature, self.s.top_k, seed),
+                                          style=style)
+            motion = generate(entry.model, conv, settings)
+            if cached is not None:
+                self.s.cache.mkdir(parents=True, exist_ok=True)
+                motion.save(cached)
+        else:
+            motion = DyadMotion.load(cached)
+        if clip.motion.n_people == 1:  # speaker-only data: A talked, B listened
+            motion = motion.person(0)
         return align(motion, clip.motion.n_frames)
 
 
@@ -170,7 +193,7 @@ def emotion_audio(clips: list[CorpusClip], emotion: str) -> tuple[np.ndarray, in
     """Every turn of `emotion` in the clips, the speaker's own channel, end to end."""
     parts = []
     for c in clips:
-        for p in range(2):
+        for p in range(c.motion.n_people):
             frames = emotion_frames(c.events, p, c.motion.n_frames, c.motion.fps).get(emotion)
             if frames is None:
                 continue
@@ -187,7 +210,7 @@ def speaker_elevation(motion: DyadMotion, masks: dict[str, np.ndarray],
                       frames: np.ndarray | None = None) -> np.ndarray:
     """Arm elevation (rad) of the speaker's frames (optionally only `frames` (2, T))."""
     out = []
-    for p in range(2):
+    for p in range(motion.n_people):
         k = masks["speaker"][p] if frames is None else masks["speaker"][p] & frames[p]
         if k.any():
             out.append(arm_elevation(motion.poses[p][k]))
@@ -202,7 +225,7 @@ def ground_truth_edit(ev: Evaluator) -> tuple[float, float]:
         for h in ev.held:
             m = h.motion
             per = [emotion_frames(h.clip.events, p, m.n_frames, m.fps).get(emotion, np.zeros(m.n_frames, bool))
-                   for p in range(2)]
+                   for p in range(m.n_people)]
             vals.append(speaker_elevation(m, h.masks, np.stack(per)))
         v = np.concatenate(vals)
         means.append(float(np.degrees(v.mean())) if v.size else float("nan"))
@@ -279,14 +302,15 @@ def evaluate(settings: EvalSettings, note: Callable[[str], None] | None = None) 
                             {"seeds": seeds, "temperature": settings.temperature,
                              "top_k": settings.top_k, "words": settings.words,
                              "edit_clips": min(settings.edit_clips, len(clips)),
+                             "speaker_only": all(c.motion.n_people == 1 for c in clips),
                              "train_data": str(settings.train_data) if settings.train_data else None,
                              "models": [str(e.path) for e in entries]}, notes)
 
 
 def _styles(entries, clips, settings, notes):
     """{model label: (high style, low style)} from the held-out happy / sad turns, or None."""
-    if not entries or settings.edit_clips == 0:
-        return None
+    if not entries or settings.edit_clips == 0 or all(c.motion.n_people == 1 for c in clips):
+        return None  # speaker-only data has no emotion labels
     import soundfile as sf
 
     from dyadbot.generator import style_vector

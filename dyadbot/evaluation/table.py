@@ -77,18 +77,20 @@ def rules_table(result: EvaluationResult) -> str:
 def markdown(result: EvaluationResult, command: str | None = None) -> str:
     s = result.settings
     seeds = s.get("seeds", [])
-    head = [f"Held-out data: `{result.data}`, {result.clips} clips, {result.seconds / 60:.1f} min; "
+    clips = f"{result.clips} clip{'' if result.clips == 1 else 's'}"
+    head = [f"Held-out data: `{result.data}`, {clips}, {result.seconds / 60:.1f} min; "
             f"seeds {', '.join(map(str, seeds))}; temperature {s.get('temperature')}, "
             f"top-k {s.get('top_k')}; words {'on' if s.get('words') else 'off'}; "
             f"FGD extractor {result.extractor}."]
     if command:
         head.append(f"\n```sh\n{command}\n```")
-    parts = ["\n".join(head),
-             "### Speaker\n\n" + role_table(result, "speaker"),
-             "### Listener\n\n" + role_table(result, "listener"),
-             "### Speaker → listener coupling (motion-energy TLCC, lags ±2 s)\n\n" + dyad_table(result),
-             "### Corpus rules\n\n" + rules_table(result),
-             _footnote(result)]
+    parts = ["\n".join(head), "### Speaker\n\n" + role_table(result, "speaker")]
+    if not s.get("speaker_only"):
+        parts += ["### Listener\n\n" + role_table(result, "listener"),
+                  "### Speaker → listener coupling (motion-energy TLCC, lags ±2 s)\n\n"
+                  + dyad_table(result),
+                  "### Corpus rules\n\n" + rules_table(result)]
+    parts.append(_footnote(result))
     return "\n\n".join(parts) + "\n"
 
 
