@@ -98,7 +98,7 @@ class GoalFeed:
         self._alpha = 0.0
         self._hold: np.ndarray | None = None
         self._started = False  # a goal has played
-        self._starved_since: float | None = None
+        self._starved_since: int | None = None  # tick the present gap began
         self._announced = False
 
     @classmethod
@@ -160,6 +160,11 @@ class GoalFeed:
         """No more goals will come."""
         with self._lock:
             self._closed = True
+
+    @property
+    def starving(self) -> bool:
+        """Ticks are passing without goals (after motion had started)."""
+        return self._starved_since is not None
 
     @property
     def depth(self) -> int:
@@ -243,7 +248,7 @@ class GoalFeed:
             if self._starved_since is not None:
                 if self._announced:
                     self._event(now, "resumed", f"caught up: motion resumed after "
-                                f"{now - self._starved_since:.2f} s")
+                                f"{(k - self._starved_since) * self.dt:.2f} s")
                 self._starved_since = None
             self._started = True
         else:
@@ -252,14 +257,15 @@ class GoalFeed:
                                       and i is not None and i > self._last_index):
                 self.stats.idle_ticks += 1
                 if self._starved_since is None:
-                    self._starved_since = now
+                    self._starved_since = k
                     self._announced = False
                     self.stats.idle_episodes += 1
-                if not self._announced and now - self._starved_since >= self.announce_s:
+                gap = (k - self._starved_since + 1) * self.dt
+                if not self._announced and gap >= self.announce_s - 1e-9:
                     self._announced = True
                     self.stats.idle_announced += 1
                     self._event(now, "idle", "compute fell behind: no motion for "
-                                f"{(now - self._starved_since) * 1e3:.0f} ms; blending to the idle motion")
+                                f"{gap * 1e3:.0f} ms; blending to the idle motion")
         idle = np.asarray(self.idle(k * self.dt), float)
         base = goal if goal is not None else (self._hold if self._hold is not None else idle)
         w = _smoothstep(self._alpha)

@@ -402,7 +402,7 @@ def _telemetry(buses: LiveBuses, feeds, compute: _Compute, recent: list[LatencyP
     for st in buses.streamers:
         w = st.stats.window(max(0, len(st.stats.starts) - int(1.0 / st.settings.dt)))
         f = feeds[st.name]
-        starving = f._starved_since is not None
+        starving = f.starving
         out["robots"][st.name] = {"rate_hz": w.get("rate_hz"), "jitter_p99_ms": w.get("jitter_p99_ms"),
                                   "queue": f.depth, "idle": starving, **f.stats.as_dict()}
     return out
