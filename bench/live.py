@@ -117,7 +117,7 @@ def main() -> int:
                   f"{rss[0, 1]:.0f} MB at start, {after[0, 1]:.0f} MB after 30 s, max {rss[:, 1].max():.0f} MB, "
                   f"{rss[-1, 1]:.0f} MB at the end ({slope:+.2f} MB/min after 30 s); CPU {rep.cpu_cores:.2f} "
                   f"cores; {sum(f['idle_announced'] for f in rep.feeds.values())} idle events; exit "
-                  f"{rep.exit_code} ({rep.stop_reason or 'end of recording'})")
+                  f"{rep.exit_code} ({rep.stop_reason or 'end of recording'}; {rep.fault or rep.audio_error or 'no fault'})")
     finally:
         for p, _ in procs:
             p.terminate()
