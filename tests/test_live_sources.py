@@ -129,6 +129,7 @@ def test_sounddevice_imports_with_portaudio_present():
     (["live", "--emulate", "--input-file", "x.wav", "--robots", "desk-dxl,desk-dxl"], "same robot twice"),
     (["live", "--emulate", "--input-file", "x.wav", "--port", "desk-dxl=/dev/nonexistent"], "does not exist"),
     (["live", "--emulate", "--input-file", "x.wav", "--delay-ms", "5"], "outside"),
+    (["live", "--emulate", "--input-file", "x.wav", "--temperature", "hot"], "must be a number"),
 ])
 def test_live_bad_input_is_one_line_exit_2(argv, message, capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)

@@ -113,7 +113,9 @@ def cmd_live(args) -> int:
     if not args.model and not (DEFAULT_MODEL / "manifest.json").is_file():
         raise InputError(f"no default model is shipped ({DEFAULT_MODEL} is missing); pass --model DIR "
                          "(docs/training.md)")
-    settings = GenerationSettings(SamplingSettings(float(args.temperature), int(args.top_k), int(args.seed)))
+    temperature = _number(args.temperature, "--temperature", 0, 100)
+    top_k = int(_number(args.top_k, "--top-k", 0, 1_000_000))
+    settings = GenerationSettings(SamplingSettings(temperature, top_k, int(args.seed)))
     source = _source(args)
     model = load_model(model_dir)
 
