@@ -176,6 +176,23 @@ def test_stroke_lift_sees_arm_speed_at_the_strokes():
     assert lift.lift > 5 and lift.control == pytest.approx(1.0, rel=0.05)
 
 
+def test_angular_velocity_does_not_jump_where_an_axis_angle_flips():
+    from dyadbot.evaluation.features import angular_velocity
+
+    t = np.arange(60) / FPS
+    poses = np.zeros((60, L.POSE_DIM))
+    elbow = L.pose_columns([L.joint_index("right_elbow")])
+    angle = 2.8 + 1.0 * t  # passes π at t ≈ 0.34 s
+    poses[:, elbow[1]] = angle
+    # the file stores the same rotations the way scipy writes them: angle ≤ π, axis flipped
+    from scipy.spatial.transform import Rotation
+
+    poses[:, elbow] = Rotation.from_rotvec(poses[:, elbow]).as_rotvec()
+    assert np.abs(np.diff(poses[:, elbow], axis=0)).max() > 6  # the raw axis-angle jumps by 2π
+    w = angular_velocity(poses, (L.joint_index("right_elbow"),), FPS)
+    assert np.allclose(np.linalg.norm(w, axis=1), 1.0, atol=1e-6)  # steady 1 rad/s
+
+
 def test_arm_elevation_reads_the_upper_arm_angle():
     tpose = np.zeros((1, L.POSE_DIM))  # SMPL-X zero pose: arms straight out
     assert np.degrees(arm_elevation(tpose))[0] == pytest.approx(90.0)

@@ -14,8 +14,8 @@ from dyadbot.training.parts import part_features
 
 # the gesture: upper body and both hands (what FGD and the raw-pose Fréchet distances see)
 GESTURE_JOINTS = L.UPPER_BODY + L.HANDS
-GESTURE_COLUMNS = L.pose_columns(GESTURE_JOINTS)
 GESTURE_6D_DIM = 6 * len(GESTURE_JOINTS)
+BODY_6D_DIM = 6 * len(L.UPPER_BODY)  # the first columns of gesture_features
 # the arms, whose speed minima are Beat Consistency's motion beats
 ARM_JOINTS = tuple(L.joint_index(f"{side}_{j}") for side in ("left", "right")
                    for j in ("shoulder", "elbow", "wrist"))
@@ -24,16 +24,27 @@ NOD_JOINTS = (L.joint_index("neck"), L.joint_index("head"))
 FACE_EXPR = 10  # expression coefficients compared by the face metrics (the models' n_expr)
 
 
-def gesture_poses(poses: np.ndarray) -> np.ndarray:
-    """(T,165) → (T,129) axis-angles of the upper body and hands."""
-    return np.asarray(poses, dtype=np.float64)[:, GESTURE_COLUMNS]
-
-
 def gesture_features(poses: np.ndarray) -> np.ndarray:
-    """(T,165) → (T,258) float32 6D rotations of the upper body then the hands (FGD input)."""
+    """(T,165) → (T,258) float32 6D rotations (the rotation matrix's first two columns) of the
+    upper body (first 78 values) then the hands: continuous, unlike axis-angles. The FGD
+    extractor's input, and the "raw pose" of FD pose, Var and CCC body."""
     poses = np.asarray(poses)
     return np.concatenate([part_features(poses, None, "body", FACE_EXPR),
                            part_features(poses, None, "hands", FACE_EXPR)], axis=1)
+
+
+def angular_velocity(poses: np.ndarray, joints: tuple[int, ...], fps: float) -> np.ndarray:
+    """(T,165) → (T−1, 3·len(joints)): each joint's local rotation from frame t−1 to t as an
+    axis-angle (R(t−1)ᵀR(t), in the joint's frame) times fps, rad/s. Unlike differences of
+    axis-angles it does not jump where a rotation passes π (the axis flips there)."""
+    poses = np.asarray(poses, dtype=np.float64)
+    T, J = poses.shape[0], len(joints)
+    if T < 2:
+        return np.zeros((0, 3 * J))
+    r = Rotation.from_rotvec(poses[:, L.pose_columns(joints)].reshape(-1, 3))
+    r = r.as_matrix().reshape(T, J, 3, 3)
+    rel = np.einsum("tjba,tjbc->tjac", r[:-1], r[1:]).reshape(-1, 3, 3)
+    return Rotation.from_matrix(rel).as_rotvec().reshape(T - 1, 3 * J) * fps
 
 
 def angular_speed(poses: np.ndarray, joints: tuple[int, ...], fps: float) -> np.ndarray:

@@ -12,18 +12,20 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dyadbot import smplx_layout as L
 from dyadbot.corpus.dataset import CorpusClip
 from dyadbot.evaluation import beat, rules
 from dyadbot.evaluation.correlation import LagCorrelation, ccc_columns, zscore
 from dyadbot.evaluation.extractor import FgdExtractor
 from dyadbot.evaluation.face import face_errors
 from dyadbot.evaluation.features import (
+    BODY_6D_DIM,
     FACE_EXPR,
+    GESTURE_6D_DIM,
+    GESTURE_JOINTS,
+    angular_velocity,
     arm_speed,
     face_vector,
     gesture_features,
-    gesture_poses,
     motion_energy,
     nod_signal,
 )
@@ -35,7 +37,6 @@ from dyadbot.motion import DyadMotion
 
 FGD_HOP = 16  # frames between FGD windows
 TLCC_MAX_LAG_S = 2.0
-BODY_COLUMNS = L.pose_columns(L.UPPER_BODY)
 FACE_DIM = 3 + FACE_EXPR
 
 
@@ -114,24 +115,20 @@ class Evaluator:
             if half is not None:
                 keep[:] = (np.arange(m.n_frames) < m.n_frames // 2) == (half == 0)
             for p in range(m.n_people):
-                g = gesture_poses(m.poses[p])
-                v = np.diff(g, axis=0) * fps
-                feats = None
+                g = gesture_features(m.poses[p])
+                v = angular_velocity(m.poses[p], GESTURE_JOINTS, fps)
                 for r in ROLES:
                     k = masks[r][p] & keep
                     pose[r].append(g[k])
                     vel[r].append(v[k[1:] & k[:-1]])
                 for person, start, r in role_windows(s.set_speaking, W, FGD_HOP):
-                    if person != p or not keep[start:start + W].all():
-                        continue
-                    if feats is None:
-                        feats = gesture_features(m.poses[p])
-                    windows[r].append(feats[start:start + W])
+                    if person == p and keep[start:start + W].all():
+                        windows[r].append(g[start:start + W])
         out = {}
         for r in ROLES:
             lat = (self.extractor.embed(np.stack(windows[r])) if windows[r]
                    else np.zeros((0, self.extractor.latent_dim)))
-            out[r] = Sets(_cat(pose[r], 129), _cat(vel[r], 129), lat)
+            out[r] = Sets(_cat(pose[r], GESTURE_6D_DIM), _cat(vel[r], 3 * len(GESTURE_JOINTS)), lat)
         return out
 
     # --- one seed of one row -------------------------------------------------------------
@@ -170,7 +167,7 @@ class Evaluator:
             P = gt.n_people
             energy = [zscore(motion_energy(m.poses[p], fps)) for p in range(P)]
             for p in range(P):
-                g = gesture_poses(m.poses[p])
+                g, g_gt = gesture_features(m.poses[p]), gesture_features(gt.poses[p])
                 fv, fg = face_vector(m.poses[p], m.expressions[p]), face_vector(gt.poses[p], gt.expressions[p])
                 for r in ROLES:
                     tv[r].add(g, set_masks[r][p])
@@ -179,8 +176,8 @@ class Evaluator:
                         e2, ev = face_errors(fv, fg, k)
                         l2[r].append(e2)
                         lvd[r].append(ev)
-                        body[r][0].append(m.poses[p][k][:, BODY_COLUMNS])
-                        body[r][1].append(gt.poses[p][k][:, BODY_COLUMNS])
+                        body[r][0].append(g[k, :BODY_6D_DIM])
+                        body[r][1].append(g_gt[k, :BODY_6D_DIM])
                         face[r][0].append(fv[k])
                         face[r][1].append(fg[k])
                 speed = arm_speed(m.poses[p], fps)
@@ -200,8 +197,7 @@ class Evaluator:
             if not reference:
                 out[r].face_l2 = _pooled_mean(l2[r])
                 out[r].face_lvd = _pooled_mean(lvd[r])
-                out[r].ccc_body = ccc_columns(_cat(body[r][0], BODY_COLUMNS.size),
-                                              _cat(body[r][1], BODY_COLUMNS.size))
+                out[r].ccc_body = ccc_columns(_cat(body[r][0], BODY_6D_DIM), _cat(body[r][1], BODY_6D_DIM))
                 out[r].ccc_face = ccc_columns(_cat(face[r][0], FACE_DIM), _cat(face[r][1], FACE_DIM))
         peak, at = lag.peak()
         zero = lag.curve()[lag.max_lag]
@@ -216,7 +212,7 @@ class Evaluator:
             sv = SeedVariation()
             for i, h in enumerate(self.held):
                 for p in range(h.motion.n_people):
-                    stack = np.stack([gesture_poses(s[i].motion.poses[p]) for s in seeds])
+                    stack = np.stack([gesture_features(s[i].motion.poses[p]) for s in seeds])
                     sv.add(stack, h.masks[r][p])
             out[r] = sv.value()
         return out

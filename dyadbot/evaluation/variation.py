@@ -1,9 +1,10 @@
 """Variation: how much motion there is, over time and across sampling seeds.
 
-On the upper-body and hand axis-angles (`features.gesture_poses`, 129 values, radians):
+On the upper-body and hand rotations as 6D (`features.gesture_features`, 258 values; for
+small rotations a change of an entry ≈ the angle in radians):
 
 - **Var (time)**: for each (clip, person), the standard deviation over that person's frames
-  in the role, averaged over the 129 values; then the frame-weighted mean over (clip, person).
+  in the role, averaged over the 258 values; then the frame-weighted mean over (clip, person).
   Compare with the ground truth's: too low is frozen motion, too high is jitter.
 - **Var (seeds)**: the paper's variation — the same audio generated with N seeds: per frame
   and value the standard deviation across the N samples, averaged over values and the
