@@ -65,7 +65,7 @@ class RowResult:
     listener: RoleMetrics
     dyad: DyadMetrics
     rules: RuleMetrics
-    seconds: float = NAN  # generation time (models)
+    seconds: float = NAN  # mean generation time per clip and seed (models; NaN: all cached)
 
     def to_json(self) -> dict:
         return _clean(asdict(self))

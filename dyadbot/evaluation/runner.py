@@ -140,6 +140,8 @@ class Generator:
     def __init__(self, settings: EvalSettings):
         self.s = settings
         self._audio_keys: dict[Path, str] = {}
+        self.seconds = 0.0  # spent in generate() (not counting cache hits)
+        self.generated = 0
 
     def _key(self, entry: ModelEntry, clip: CorpusClip, seed: int, style_tag: str) -> str:
         h = hashlib.sha1()
@@ -170,7 +172,10 @@ class Generator:
                 conv = dataclasses.replace(conv, words=tuple(words))
             settings = GenerationSettings(SamplingSettings(self.s.temperature, self.s.top_k, seed),
                                           style=style)
+            t0 = time.perf_counter()
             motion = generate(entry.model, conv, settings)
+            self.seconds += time.perf_counter() - t0
+            self.generated += 1
             if cached is not None:
                 self.s.cache.mkdir(parents=True, exist_ok=True)
                 motion.save(cached)
@@ -280,7 +285,7 @@ def evaluate(settings: EvalSettings, note: Callable[[str], None] | None = None) 
     gen = Generator(settings)
     styles = _styles(entries, clips, settings, notes)
     for e in entries:
-        t0 = time.perf_counter()
+        t0, n0 = gen.seconds, gen.generated
         per_seed = []
         for seed in seeds:
             with _bar(len(clips), f"{e.label} seed {seed}", settings.progress) as bar:
@@ -289,7 +294,7 @@ def evaluate(settings: EvalSettings, note: Callable[[str], None] | None = None) 
                     ms.append(gen.motion(e, c, seed))
                     bar.update(1)
             per_seed.append([Sample(m, h.motion.speaking) for m, h in zip(ms, ev.held, strict=True)])
-        seconds = time.perf_counter() - t0
+        seconds = (gen.seconds - t0) / (gen.generated - n0) if gen.generated > n0 else float("nan")
         r = row(e.label, "model", f"{e.path} (transformer variant {e.variant})", per_seed,
                 used_seeds=seeds, seconds=seconds)
         if styles is not None:
