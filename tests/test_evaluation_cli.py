@@ -49,7 +49,7 @@ def test_evaluate_end_to_end(capsys, tmp_path, corpus, tiny_model):  # noqa: F81
     res = json.loads(js.read_text())
     labels = [r["label"] for r in res["rows"]]
     assert labels == ["ground truth", "ground truth shifted 3 s", "mean pose",
-                      "random training clip", "full"]
+                      "random training clip", "VQ round trip (full)", "full"]
     rows = {r["label"]: r for r in res["rows"]}
     gt, full, mean = rows["ground truth"], rows["full"], rows["mean pose"]
     assert res["clips"] == 2 and full["seeds"] == [0, 1]

@@ -1,7 +1,8 @@
 """`dyadbot evaluate`: held-out clips → every row's motion → metrics → `EvaluationResult`.
 
 Rows: the ground truth (reference), the ground truth shifted 3 s, the mean pose and a random
-training clip (with `train_data`), then each model, generated through the runtime
+training clip (with `train_data`), the ground truth through the first model's VQ-VAEs (the
+tokenizer ceiling, `ceiling.py`), then each model, generated through the runtime
 (`dyadbot.generator`: `load_model`, `load_conversation`, `generate`) with sampling seeds
 `seed … seed + seeds − 1`, each clip's stereo audio.wav and (by default) its words.json.
 Emotion editing generates the first `edit_clips` clips again with the style of the held-out
@@ -282,6 +283,14 @@ def evaluate(settings: EvalSettings, note: Callable[[str], None] | None = None) 
     else:
         notes.append("no --train-data: the mean-pose and random-clip rows are left out")
 
+    if entries:
+        from dyadbot.evaluation.ceiling import vq_round_trip
+
+        first = entries[0]
+        row(f"VQ round trip ({first.label})", "baseline",
+            f"held-out motion encoded and decoded by the VQ-VAEs of {first.path}",
+            [[Sample(vq_round_trip(first.model, h.motion, h.masks["speaker"]), h.motion.speaking)
+              for h in ev.held]])
     gen = Generator(settings)
     styles = _styles(entries, clips, settings, notes)
     for e in entries:
