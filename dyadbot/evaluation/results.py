@@ -66,6 +66,7 @@ class RowResult:
     dyad: DyadMetrics
     rules: RuleMetrics
     seconds: float = NAN  # mean generation time per clip and seed (models; NaN: all cached)
+    per_seed: list[dict] = field(default_factory=list)  # each seed's own figures (JSON)
 
     def to_json(self) -> dict:
         return _clean(asdict(self))

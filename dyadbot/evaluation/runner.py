@@ -261,7 +261,11 @@ def evaluate(settings: EvalSettings, note: Callable[[str], None] | None = None) 
         if len(seed_samples) > 1:
             var = ev.seed_variation(seed_samples)
             spk.var_seeds, lis.var_seeds = var["speaker"], var["listener"]
-        r = RowResult(label, kind, desc, list(used_seeds), spk, lis, dyad, rules, seconds)
+        per_seed = [{"speaker": dataclasses.asdict(x[0]["speaker"]),
+                     "listener": dataclasses.asdict(x[0]["listener"]),
+                     "dyad": dataclasses.asdict(x[1]), "rules": dataclasses.asdict(x[2])}
+                    for x in scored] if len(scored) > 1 else []
+        r = RowResult(label, kind, desc, list(used_seeds), spk, lis, dyad, rules, seconds, per_seed)
         rows.append(r)
         return r
 
