@@ -34,7 +34,13 @@ from dyadbot.evaluation import baselines as B
 from dyadbot.evaluation.extractor import load_extractor
 from dyadbot.evaluation.features import arm_elevation
 from dyadbot.evaluation.metrics import Evaluator, Sample, align
-from dyadbot.evaluation.results import EvaluationResult, RoleMetrics, RowResult, RuleMetrics
+from dyadbot.evaluation.results import (
+    DyadMetrics,
+    EvaluationResult,
+    RoleMetrics,
+    RowResult,
+    RuleMetrics,
+)
 from dyadbot.evaluation.roles import ROLES
 from dyadbot.evaluation.rules import emotion_frames
 from dyadbot.motion import DyadMotion
@@ -256,7 +262,7 @@ def evaluate(settings: EvalSettings, note: Callable[[str], None] | None = None) 
         scored = [ev.score(s, reference) for s in seed_samples]
         spk = RoleMetrics.average([x[0]["speaker"] for x in scored])
         lis = RoleMetrics.average([x[0]["listener"] for x in scored])
-        dyad = type(scored[0][1]).average([x[1] for x in scored])
+        dyad = DyadMetrics.average([x[1] for x in scored])
         rules = RuleMetrics.average([x[2] for x in scored])
         if len(seed_samples) > 1:
             var = ev.seed_variation(seed_samples)
@@ -267,6 +273,8 @@ def evaluate(settings: EvalSettings, note: Callable[[str], None] | None = None) 
                     for x in scored] if len(scored) > 1 else []
         r = RowResult(label, kind, desc, list(used_seeds), spk, lis, dyad, rules, seconds, per_seed)
         rows.append(r)
+        if settings.progress:
+            print(f"scored {label}", file=sys.stderr)
         return r
 
     gt = row("ground truth", "reference",
