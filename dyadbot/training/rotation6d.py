@@ -44,7 +44,8 @@ def sixd_to_rotvec(sixd: np.ndarray) -> np.ndarray:
     """(…,6) → (…,3) axis-angles."""
     sixd = np.asarray(sixd, dtype=np.float64)
     mats = sixd_to_matrix(sixd.reshape(-1, 6))
-    return Rotation.from_matrix(mats).as_rotvec().reshape(*sixd.shape[:-1], 3)
+    # Gram-Schmidt made them orthonormal and right-handed: scipy need not re-orthogonalise
+    return Rotation.from_matrix(mats, assume_valid=True).as_rotvec().reshape(*sixd.shape[:-1], 3)
 
 
 # --- torch -------------------------------------------------------------------------------
