@@ -43,7 +43,9 @@ SR = 16000
 def emulator(name: str) -> tuple[subprocess.Popen, str]:
     p = subprocess.Popen([str(ROOT / ".venv/bin/dyadbot"), "emulate", "--robot", name],
                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
-    return p, p.stdout.readline().strip()
+    path = p.stdout.readline().strip()
+    time.sleep(0.5)  # let the fresh process finish its imports before the first ping
+    return p, path
 
 
 def with_onsets(x: np.ndarray, seed: int = 0) -> tuple[np.ndarray, list[int]]:
