@@ -38,7 +38,10 @@ def conversation(seconds: float, parts: list[tuple[int, float, float]], seed: in
 
 
 def fast_live(**kw) -> LiveOptions:
-    play = PlayOptions(settings=StreamSettings(min_move_s=0.3, settle_s=0.2), status=False,
+    # fault_after_s: the emulators are threads of the test process; a busy CI machine can
+    # starve them for longer than the 0.15 s default that real buses get
+    play = PlayOptions(settings=StreamSettings(min_move_s=0.3, settle_s=0.2, fault_after_s=0.6),
+                       status=False,
                        handle_signals=False, timeout_ms=3.0)
     kw.setdefault("note", lambda message: None)
     kw.setdefault("status", False)

@@ -82,6 +82,7 @@ def test_sigint_eases_to_rest_and_turns_torque_off(tmp_path):
     rs = robots()
     with emulators(rs) as emus:
         cmd = [sys.executable, "-m", "dyadbot.cli.main", "live", "--input-file", str(wav), "--quiet",
+               "--fault-after-ms", "600",  # emulators in this process: tolerate a busy machine
                *[a for n, e in emus.items() for a in ("--port", f"{n}={e.path}")]]
         p = subprocess.Popen(cmd, cwd=REPO, stderr=subprocess.PIPE, text=True,
                              env={**os.environ, "PYTHONPATH": str(REPO)})

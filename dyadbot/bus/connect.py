@@ -7,6 +7,7 @@ say what is actually on the port.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 
 from dyadbot.bus.calibration import Calibration, joint_map, load_calibration
@@ -55,6 +56,11 @@ def open_robot(robot: RobotDescription, port: str, *, calibration: Calibration |
 def verify_servos(bus: ServoBus, robot: RobotDescription, jm: JointMap) -> None:
     try:
         models = {j.id: bus.ping(j.id, attempts=3) for j in robot.joints}
+        if None in models.values():
+            # a second chance after a pause: a bus just opened (or powered up, or a busy
+            # host that was away for a few milliseconds) can miss the first pings
+            time.sleep(0.05)
+            models.update({i: bus.ping(i, attempts=3) for i, m in models.items() if m is None})
     except BusLost as e:
         raise BusError(str(e)) from None
     missing = [i for i, m in models.items() if m is None]

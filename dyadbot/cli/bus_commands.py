@@ -107,7 +107,18 @@ def _settings(args):
     from dyadbot.bus.streamer import StreamSettings
 
     rate = _number(getattr(args, "control_rate", 100.0), "--control-rate", 1.0, 1000.0)
-    return StreamSettings(rate_hz=rate, realtime=bool(getattr(args, "realtime", False)))
+    return StreamSettings(rate_hz=rate, realtime=bool(getattr(args, "realtime", False)),
+                          fault_after_s=fault_after_arg(args))
+
+
+def fault_after_arg(args) -> float:
+    """--fault-after-ms → seconds (default: the streamer's 150 ms)."""
+    from dyadbot.bus.streamer import StreamSettings
+
+    value = getattr(args, "fault_after_ms", None)
+    if value is None:
+        return StreamSettings().fault_after_s
+    return _number(value, "--fault-after-ms", 20, 5000) / 1000.0
 
 
 def _check(traj) -> None:
@@ -334,6 +345,8 @@ def _bus_args(p) -> None:
     p.add_argument("--timeout-ms", type=float, default=None,
                    help="reply timeout beyond the wire time (default: robot.toml [bus] timeout_ms)")
     p.add_argument("--retries", type=int, default=None, help="read retries per tick (default: robot.toml)")
+    p.add_argument("--fault-after-ms", default=None,
+                   help="no valid position read for this long stops the robots (default 150)")
 
 
 def _faults_exit_1(func):

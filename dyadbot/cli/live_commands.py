@@ -89,10 +89,11 @@ def cmd_live(args) -> int:
     from dyadbot.bus.errors import BusFault
     from dyadbot.bus.play import PlayOptions
     from dyadbot.bus.streamer import StreamSettings
-    from dyadbot.cli.bus_commands import parse_ports, require_port
+    from dyadbot.cli.bus_commands import fault_after_arg, parse_ports, require_port
     from dyadbot.generator import GenerationSettings, SamplingSettings, load_model
 
     robots = robots_arg(args.robots)
+    fault_after = fault_after_arg(args)
     names = tuple(r.name for r in robots)
     if len(set(names)) != len(names):
         raise InputError("--robots names the same robot twice; live drives two different buses")
@@ -134,7 +135,8 @@ def cmd_live(args) -> int:
             where = ", ".join(f"{n}={p}{' (emulated)' if n in missing else ''}" for n, p in ports.items())
             print(f"live: {source.description} → {where}; Ctrl-C stops (eases to rest, torque off)",
                   file=sys.stderr)
-        play = PlayOptions(settings=StreamSettings(realtime=bool(args.realtime)),
+        play = PlayOptions(settings=StreamSettings(realtime=bool(args.realtime),
+                                                   fault_after_s=fault_after),
                            stop_others_on_fault=not args.no_stop_other, status=False,
                            timeout_ms=args.timeout_ms, retries=args.retries)
         opts = LiveOptions(rate_hz=rate, delay_s=delay, play=replace(play),
@@ -201,4 +203,6 @@ def register(sub) -> None:
                    help="control threads at real-time priority (needs root or CAP_SYS_NICE)")
     p.add_argument("--timeout-ms", type=float, default=None, help="bus reply timeout (default robot.toml)")
     p.add_argument("--retries", type=int, default=None, help="read retries per tick (default robot.toml)")
+    p.add_argument("--fault-after-ms", default=None,
+                   help="no valid position read for this long stops the robots (default 150)")
     p.add_argument("--quiet", action="store_true", help="no status line and summary")
