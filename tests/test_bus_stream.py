@@ -105,6 +105,7 @@ def test_ctrl_c_eases_to_rest_and_turns_torque_off():
     traj = gentle_trajectory(rs, seconds=3.0)
     opts = fast_options(100.0)
     opts.handle_signals = True
+    before = signal.getsignal(signal.SIGINT)  # Python's default, or SIG_IGN in a background job
     with emulators(rs) as emus:
         timer = threading.Timer(0.9, os.kill, (os.getpid(), signal.SIGINT))
         timer.start()
@@ -119,7 +120,7 @@ def test_ctrl_c_eases_to_rest_and_turns_torque_off():
             assert "Ctrl-C" in res.stop_reason
             assert not any(torque_states(emus[r.name]).values())
             assert_goals_safe(goal_ticks(emus[r.name], r), r, 100.0)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before  # play put back what was there
 
 
 def test_stop_event_and_telemetry_lines(tmp_path):
