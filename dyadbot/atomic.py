@@ -20,6 +20,16 @@ def _umask() -> int:
     return mask
 
 
+def partial_dir(target: str | os.PathLike) -> Path:
+    """A fresh hidden folder beside `target` to fill and then rename onto it, made with the
+    usual mode (umask applied; mkdtemp alone gives 0700)."""
+    t = Path(target)
+    parent = t.parent if str(t.parent) else Path(".")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{t.name}.", suffix=".partial", dir=parent))
+    os.chmod(tmp, 0o777 & ~_umask())
+    return tmp
+
+
 @contextlib.contextmanager
 def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path to write; on success it replaces `path`, on failure it is removed.

@@ -21,7 +21,6 @@ import contextlib
 import importlib
 import logging
 import shutil
-import tempfile
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -32,6 +31,7 @@ import torch
 from torch import nn
 
 from dyadbot import __version__
+from dyadbot.atomic import partial_dir
 from dyadbot.errors import InputError
 from dyadbot.training import checkpoint as ck
 from dyadbot.training.manifest import MANIFEST_FILE, Manifest
@@ -284,7 +284,7 @@ def export_model_dir(checkpoints: Sequence[str | Path], out_dir: str | Path,
             raise InputError(f"{c.path} and {seen[key]} are both {key.replace(':', ' ')} "
                              "checkpoints; give one per stream")
         seen[key] = c.path
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".partial", dir=parent))
+    tmp = partial_dir(out_dir)
     try:
         parts = [_exporter(c.kind, c.path)(c, tmp) for c in loaded]
         if int8:

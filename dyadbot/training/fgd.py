@@ -22,9 +22,7 @@ onnxruntime only (`dyadbot.evaluation.extractor`).
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -36,6 +34,7 @@ from torch.nn import functional as F
 from torch.utils.data import Dataset
 
 from dyadbot import __version__
+from dyadbot.atomic import partial_dir
 from dyadbot.errors import InputError
 from dyadbot.evaluation.extractor import FORMAT, FORMAT_VERSION, GRAPH_FILE, MANIFEST_FILE
 from dyadbot.evaluation.features import GESTURE_6D_DIM, GESTURE_JOINTS, gesture_features
@@ -226,12 +225,6 @@ def _corpus_info(source: str) -> dict:
     return {k: d.get(k) for k in ("format", "seed", "hours", "n_clips", "clip_seconds")}
 
 
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
 def load_extractor(run: str | Path) -> tuple[MotionAutoencoder, ck.Checkpoint]:
     c = ck.load(run)
     if c.kind != KIND:
@@ -257,9 +250,8 @@ def export_extractor(run: str | Path, out_dir: str | Path, val_windows: torch.Te
         g = torch.Generator().manual_seed(0)
         val_windows = model.mean + model.std * torch.randn(16, f.window, GESTURE_6D_DIM, generator=g)
     probe = val_windows
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".partial", dir=parent))
+    tmp = partial_dir(out_dir)
     try:
-        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700; give the folder the usual mode
         export_onnx(_Encoder(model), (probe[:2],), tmp / GRAPH_FILE, ["motion"], ["feature"],
                     {"motion": {0: "batch"}, "feature": {0: "batch"}})
         with torch.no_grad():
