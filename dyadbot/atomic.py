@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -20,14 +21,29 @@ def _umask() -> int:
     return mask
 
 
-def partial_dir(target: str | os.PathLike) -> Path:
-    """A fresh hidden folder beside `target` to fill and then rename onto it, made with the
-    usual mode (umask applied; mkdtemp alone gives 0700)."""
+@contextlib.contextmanager
+def atomic_dir(target: str | os.PathLike) -> Iterator[Path]:
+    """Yield a fresh hidden folder beside `target` to fill; on success it replaces `target`
+    (an existing folder is moved aside first, then removed), on failure it is removed.
+
+    The folder gets the usual mode (umask applied; mkdtemp alone gives 0700)."""
     t = Path(target)
     parent = t.parent if str(t.parent) else Path(".")
     tmp = Path(tempfile.mkdtemp(prefix=f".{t.name}.", suffix=".partial", dir=parent))
-    os.chmod(tmp, 0o777 & ~_umask())
-    return tmp
+    try:
+        os.chmod(tmp, 0o777 & ~_umask())
+        yield tmp
+        if t.exists():
+            old = t.with_name(f".{t.name}.old")
+            shutil.rmtree(old, ignore_errors=True)
+            t.rename(old)
+            tmp.rename(t)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            tmp.rename(t)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 @contextlib.contextmanager

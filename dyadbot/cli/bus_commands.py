@@ -169,6 +169,13 @@ def play_on_ports(traj, port_specs: list[str] | None, args) -> int:
     except BusFault as e:  # found while arming; torque is off again
         print(f"error: {e}", file=sys.stderr)
         return EXIT_FAULT
+    return print_outcome(report, quiet)
+
+
+def print_outcome(report, quiet: bool, lost_input: str | None = None) -> int:
+    """A finished run's warnings, summary and how it ended, on stderr → its exit code.
+
+    `lost_input`: the line to print when the run ended because its input went away."""
     for w in report.warnings:
         print(f"warning: {w}", file=sys.stderr)
     if not quiet:
@@ -176,6 +183,8 @@ def play_on_ports(traj, port_specs: list[str] | None, args) -> int:
             print(line, file=sys.stderr)
     if report.fault:
         print(f"error: {report.fault}", file=sys.stderr)
+    elif lost_input:
+        print(f"error: {lost_input}", file=sys.stderr)
     elif report.interrupted:
         print(f"stopped: {report.stop_reason}; torque is off", file=sys.stderr)
     return report.exit_code

@@ -89,7 +89,7 @@ def cmd_live(args) -> int:
     from dyadbot.bus.errors import BusFault
     from dyadbot.bus.play import PlayOptions
     from dyadbot.bus.streamer import StreamSettings
-    from dyadbot.cli.bus_commands import fault_after_arg, parse_ports, require_port
+    from dyadbot.cli.bus_commands import fault_after_arg, parse_ports, print_outcome, require_port
     from dyadbot.generator import GenerationSettings, SamplingSettings, load_model
 
     robots = robots_arg(args.robots)
@@ -150,19 +150,9 @@ def cmd_live(args) -> int:
     finally:
         for e in emulators:
             e.stop()
-    for w in report.warnings:
-        print(f"warning: {w}", file=sys.stderr)
-    if not quiet:
-        for line in report.summary_lines():
-            print(line, file=sys.stderr)
-    if report.fault:
-        print(f"error: {report.fault}", file=sys.stderr)
-    elif report.audio_error:
-        print(f"error: audio input lost ({report.audio_error}); the robots eased to rest and "
-              "torque is off — check the microphone and its cable", file=sys.stderr)
-    elif report.interrupted:
-        print(f"stopped: {report.stop_reason}; torque is off", file=sys.stderr)
-    return report.exit_code
+    lost = report.audio_error and (f"audio input lost ({report.audio_error}); the robots eased "
+                                   "to rest and torque is off — check the microphone and its cable")
+    return print_outcome(report, quiet, lost or None)
 
 
 def register(sub) -> None:

@@ -67,6 +67,12 @@ class MotionWindow:
         return self.features.shape[1]
 
 
+def fade_out(k: np.ndarray, n: int) -> np.ndarray:
+    """Weights 1 − k/(n+1) clipped to [0, 1]: a gap carried into frames k = 1, 2, … is gone
+    after n frames (role-swap cross-fades, live window joins)."""
+    return np.clip(1.0 - k / (n + 1), 0.0, 1.0)
+
+
 @dataclass
 class Segment:
     """A stretch of one person's motion in one role; codes start `hist` steps before `start`."""
@@ -317,8 +323,7 @@ class Engine:
             raw = self._raw(p, seg, done, end)
             if seg.delta is not None:
                 f = np.arange(done, end) - seg.start * self.w
-                wgt = np.clip(1.0 - (f + 1) / (self.s.fade_frames + 1), 0.0, 1.0)
-                raw = raw + wgt[:, None] * seg.delta[None, :]
+                raw = raw + fade_out(f + 1, self.s.fade_frames)[:, None] * seg.delta[None, :]
             self.final[p].append(raw.astype(np.float32))
             moved = True
         return moved
@@ -334,16 +339,24 @@ class Engine:
                 continue
             r = self.m.decoder_reach[stream]
             lo = max(fa // w - r, seg.first)
-            hi = min(-(-fb // w) + r, seg.end if seg.end is not None else seg.known)
+            hi = min(-(-fb // w) + self._codes_ahead(stream),
+                     seg.end if seg.end is not None else seg.known)
             codes = np.asarray(seg.codes[part][lo - seg.first:hi - seg.first], np.int64)[None]
             y = self.m.run(self.m.decoder(stream), {"indices": codes})[0][0]
             out[:, a:b] = y[fa - lo * w:fb - lo * w]
         return out
 
+    def _codes_ahead(self, stream: str) -> int:
+        """Later codes a decoded frame may use: the decoder's whole reach (exact, offline)."""
+        return self.m.decoder_reach[stream]
+
+    def _features_ahead(self) -> int:
+        """Later feature frames a regressed face frame may use: the regressor's whole reach."""
+        return self.m.face_reach
+
     def _face(self, p: int, fa: int, fb: int) -> np.ndarray:
-        r = self.m.face_reach
-        lo = max(0, fa - r)
-        hi = min(fb + r, self.feats[p].end)
+        lo = max(0, fa - self.m.face_reach)
+        hi = min(fb + self._features_ahead(), self.feats[p].end)
         x = self.feats[p].get(lo, hi)[:, self.m.face_columns]
         y = self.m.run(self.m.face_graph, {"features": np.ascontiguousarray(x[None]),
                                            "identity": np.zeros(1, np.int64)})[0][0]

@@ -29,11 +29,11 @@ import dataclasses
 import numpy as np
 
 from dyadbot.generator.engine import (
-    ROLE_STREAMS,
     Engine,
     GenerationSettings,
     MotionWindow,
     Segment,
+    fade_out,
 )
 from dyadbot.generator.model import GeneratorModel
 from dyadbot.generator.roles import step_flags
@@ -66,30 +66,11 @@ class LiveEngine(Engine):
             return seg.end * self.w
         return max(seg.start, seg.known) * self.w
 
-    def _raw(self, p: int, seg: Segment, fa: int, fb: int) -> np.ndarray:
-        w = self.w
-        out = np.zeros((fb - fa, self.width), np.float32)
-        for part, stream in ROLE_STREAMS[seg.role].items():
-            a, b = self.spans[part]
-            if stream is None:
-                out[:, a:b] = self._face(p, fa, fb)
-                continue
-            r = self.m.decoder_reach[stream]
-            lo = max(fa // w - r, seg.first)
-            hi = min(-(-fb // w), seg.end if seg.end is not None else seg.known)
-            codes = np.asarray(seg.codes[part][lo - seg.first:hi - seg.first], np.int64)[None]
-            y = self.m.run(self.m.decoder(stream), {"indices": codes})[0][0]
-            out[:, a:b] = y[fa - lo * w:fb - lo * w]
-        return out
+    def _codes_ahead(self, stream: str) -> int:
+        return 0  # the codes up to this step only
 
-    def _face(self, p: int, fa: int, fb: int) -> np.ndarray:
-        r = self.m.face_reach
-        lo = max(0, fa - r)
-        hi = min(fb + self.m.chain.lookahead_frames, self.feats[p].end)
-        x = self.feats[p].get(lo, hi)[:, self.m.face_columns]
-        y = self.m.run(self.m.face_graph, {"features": np.ascontiguousarray(x[None]),
-                                           "identity": np.zeros(1, np.int64)})[0][0]
-        return y[fa - lo:fb - lo]
+    def _features_ahead(self) -> int:
+        return self.m.chain.lookahead_frames  # what the audio encoder already waited for
 
     def _finalize(self, p: int) -> bool:
         moved, w = False, self.w
@@ -110,12 +91,11 @@ class LiveEngine(Engine):
             raw = self._raw(p, seg, fa, end)
             if seg.delta is not None:
                 f = np.arange(fa, end) - s0
-                wgt = np.clip(1.0 - (f + 1) / (self.s.fade_frames + 1), 0.0, 1.0)
-                raw = raw + wgt[:, None] * seg.delta[None, :]
+                raw = raw + fade_out(f + 1, self.s.fade_frames)[:, None] * seg.delta[None, :]
             if cont:
                 gap = self.final[p].get(done - 1, done)[0] - raw[0]
                 k = np.arange(1, end - done + 1)
-                raw = raw[1:] + np.clip(1.0 - k / (w + 1), 0.0, 1.0)[:, None] * gap[None, :]
+                raw = raw[1:] + fade_out(k, w)[:, None] * gap[None, :]
             self.final[p].append(raw.astype(np.float32))
             moved = True
         return moved

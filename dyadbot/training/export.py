@@ -20,7 +20,6 @@ from __future__ import annotations
 import contextlib
 import importlib
 import logging
-import shutil
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -31,7 +30,7 @@ import torch
 from torch import nn
 
 from dyadbot import __version__
-from dyadbot.atomic import partial_dir
+from dyadbot.atomic import atomic_dir
 from dyadbot.errors import InputError
 from dyadbot.training import checkpoint as ck
 from dyadbot.training.manifest import MANIFEST_FILE, Manifest
@@ -284,8 +283,7 @@ def export_model_dir(checkpoints: Sequence[str | Path], out_dir: str | Path,
             raise InputError(f"{c.path} and {seen[key]} are both {key.replace(':', ' ')} "
                              "checkpoints; give one per stream")
         seen[key] = c.path
-    tmp = partial_dir(out_dir)
-    try:
+    with atomic_dir(out_dir) as tmp:
         parts = [_exporter(c.kind, c.path)(c, tmp) for c in loaded]
         if int8:
             for part in parts:
@@ -297,17 +295,6 @@ def export_model_dir(checkpoints: Sequence[str | Path], out_dir: str | Path,
                     g.int8_max_abs = errs.get(g.name)
         manifest = build_manifest(loaded, parts)
         manifest.save(tmp)
-        if out_dir.exists():
-            old = out_dir.with_name(f".{out_dir.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            out_dir.rename(old)
-            tmp.rename(out_dir)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return manifest
 
 

@@ -22,7 +22,6 @@ onnxruntime only (`dyadbot.evaluation.extractor`).
 from __future__ import annotations
 
 import json
-import shutil
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -34,7 +33,7 @@ from torch.nn import functional as F
 from torch.utils.data import Dataset
 
 from dyadbot import __version__
-from dyadbot.atomic import partial_dir
+from dyadbot.atomic import atomic_dir
 from dyadbot.errors import InputError
 from dyadbot.evaluation.extractor import FORMAT, FORMAT_VERSION, GRAPH_FILE, MANIFEST_FILE
 from dyadbot.evaluation.features import GESTURE_6D_DIM, GESTURE_JOINTS, gesture_features
@@ -250,8 +249,7 @@ def export_extractor(run: str | Path, out_dir: str | Path, val_windows: torch.Te
         g = torch.Generator().manual_seed(0)
         val_windows = model.mean + model.std * torch.randn(16, f.window, GESTURE_6D_DIM, generator=g)
     probe = val_windows
-    tmp = partial_dir(out_dir)
-    try:
+    with atomic_dir(out_dir) as tmp:
         export_onnx(_Encoder(model), (probe[:2],), tmp / GRAPH_FILE, ["motion"], ["feature"],
                     {"motion": {0: "batch"}, "feature": {0: "batch"}})
         with torch.no_grad():
@@ -275,15 +273,4 @@ def export_extractor(run: str | Path, out_dir: str | Path, val_windows: torch.Te
             "parity_max_abs": parity,
         }
         (tmp / MANIFEST_FILE).write_text(json.dumps(manifest, indent=1) + "\n", encoding="utf-8")
-        if out_dir.exists():
-            old = out_dir.with_name(f".{out_dir.name}.old")
-            shutil.rmtree(old, ignore_errors=True)
-            out_dir.rename(old)
-            tmp.rename(out_dir)
-            shutil.rmtree(old, ignore_errors=True)
-        else:
-            tmp.rename(out_dir)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     return manifest
