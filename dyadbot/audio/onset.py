@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from dyadbot.audio.framing import frame_index
-from dyadbot.audio.spectral import mel_filterbank
+from dyadbot.audio.spectral import mel_project
 
 
 def onset_features(y: np.ndarray, sr: int, n_frames: int, fps: float, n_fft: int = 512,
@@ -24,7 +24,7 @@ def onset_features(y: np.ndarray, sr: int, n_frames: int, fps: float, n_fft: int
     if y.size < n_fft:  # librosa wants at least one full window
         y = np.pad(y, (0, n_fft - y.size))
     power = np.abs(librosa.stft(y, n_fft=n_fft, hop_length=hop, center=True)) ** 2
-    mel = mel_filterbank(sr, n_fft, n_mels, 0.0, sr / 2.0) @ power
+    mel = mel_project(power, sr, n_fft, n_mels, 0.0, sr / 2.0)
     db = librosa.power_to_db(mel, ref=1.0, amin=1e-10, top_db=None)
     env = librosa.onset.onset_strength(S=db, sr=sr, hop_length=hop, n_fft=n_fft, center=True)
     out = np.zeros(n_frames, dtype=np.float32)

@@ -6,6 +6,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+import scipy.sparse
 
 from dyadbot.audio.framing import power_spectrogram
 
@@ -30,13 +31,32 @@ def mel_filterbank(sr: int, n_fft: int, n_mels: int, fmin: float, fmax: float) -
                                fmax=fmax).astype(np.float32)
 
 
+@lru_cache(maxsize=8)
+def _sparse_filterbank(sr: int, n_fft: int, n_mels: int, fmin: float, fmax: float):
+    return scipy.sparse.csr_matrix(mel_filterbank(sr, n_fft, n_mels, fmin, fmax))
+
+
+def mel_project(power: np.ndarray, sr: int, n_fft: int, n_mels: int, fmin: float,
+                fmax: float) -> np.ndarray:
+    """(F, N) power spectrum → (n_mels, N) mel spectrum, float32, the same bytes whatever
+    the BLAS thread count.
+
+    A dense float32 product goes through BLAS, whose result depends on how many threads
+    split it (OpenBLAS: up to 1e-6 apart between one and two threads), and the corpus's
+    motion follows these features, so its bytes did too. The filterbank is 98 % zeros; a
+    sparse product sums each band's few bins in one fixed order, and is as fast.
+    """
+    fb = _sparse_filterbank(int(sr), int(n_fft), int(n_mels), float(fmin), float(fmax))
+    return np.asarray(fb @ np.asarray(power, dtype=np.float32), dtype=np.float32)
+
+
 def spectral_features(y: np.ndarray, sr: int, n_frames: int, fps: float, n_fft: int,
                       n_mels: int, n_mfcc: int, fmin: float, fmax: float) -> Spectral:
     """Mel, MFCC and energy on frames centred at i / fps."""
     import librosa
 
     power = power_spectrogram(y, sr, n_frames, fps, n_fft)
-    mel = power @ mel_filterbank(sr, n_fft, n_mels, float(fmin), float(fmax)).T  # (T, M)
+    mel = mel_project(power.T, sr, n_fft, n_mels, fmin, fmax).T  # (T, M)
     log_mel = np.log(mel + MEL_FLOOR)
     # top_db=None: no clip-relative clipping, so a frame's value depends only on its window
     db = librosa.power_to_db(mel.T, ref=1.0, amin=1e-10, top_db=None)

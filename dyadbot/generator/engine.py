@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dyadbot.blas_threads import capped
 from dyadbot.generator.buffers import FrameBuffer
 from dyadbot.generator.chain import ChainSampler
 from dyadbot.generator.model import GeneratorModel
@@ -144,6 +145,10 @@ class Engine:
         """(2, n, D) normalised features and/or (2, n) speaking flags → newly final windows."""
         if self.finished:
             raise RuntimeError("push after finish")
+        with capped(self.m.threads):
+            return self._push(features, flags)
+
+    def _push(self, features: np.ndarray | None, flags: np.ndarray | None) -> list[MotionWindow]:
         if features is not None and features.shape[1]:
             for p in range(2):
                 self.feats[p].append(features[p])
@@ -153,6 +158,10 @@ class Engine:
 
     def finish(self) -> list[MotionWindow]:
         """No more input: pad to whole steps, decide the rest, emit every remaining frame."""
+        with capped(self.m.threads):
+            return self._finish()
+
+    def _finish(self) -> list[MotionWindow]:
         n = self.feats[0].end
         if self.flags.end != n:
             raise ValueError(f"{n} feature frames but {self.flags.end} flag frames")

@@ -89,6 +89,7 @@ class GeneratorModel:
     window: int
     fps: float
     n_expr: int
+    threads: int = 1  # onnxruntime threads, and the BLAS cap during generation calls
 
     def graph(self, name: str):
         return self.sessions[name]
@@ -117,14 +118,10 @@ def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel
     """Open and check a model directory made by `dyadbot export`.
 
     `threads` (0 = the libraries' choice) is each onnxruntime session's thread count and
-    also caps this process's numpy/scipy BLAS and OpenMP thread pools: the generator runs
-    many small matrix products per step, and on a busy 2-core machine a multi-threaded BLAS
-    made a streaming push 3–4 times slower (docs/generator.md).
+    the cap on numpy/scipy's BLAS and OpenMP pools while the generator runs
+    (`dyadbot.blas_threads.capped`: only during its calls, so the rest of the process keeps
+    its pools).
     """
-    if threads:
-        from threadpoolctl import threadpool_limits
-
-        threadpool_limits(limits=int(threads))
     root = Path(model_dir)
     if not root.is_dir():
         raise ModelDirError(f"{root}: no such model folder; give a folder made by `dyadbot export`")
@@ -193,7 +190,7 @@ def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel
         sessions[name] = _open(root / info["file"], ins, outs, threads)
     model = GeneratorModel(root, m, sessions, fcfg, stats, cond_cols, mel_cols, face_cols, chain,
                            dims, {}, face_reach + 1, tuple(m.face.get("identities", [])),
-                           int(m.window), float(m.fps), int(m.n_expr))
+                           int(m.window), float(m.fps), int(m.n_expr), int(threads))
     model.decoder_reach.update({s: _probe_reach(model, s) for s in TOKEN_ORDER})
     return model
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from dyadbot.audio import extract_features, load_audio
+from dyadbot.blas_threads import capped
 from dyadbot.generator.assemble import to_motion
 from dyadbot.generator.conversation import Conversation, read_checked
 from dyadbot.generator.engine import Engine, GenerationSettings, MotionWindow
@@ -39,13 +40,15 @@ def generate(model: GeneratorModel, conv: Conversation,
     """Both people's motion for the whole conversation; `progress(step, steps)` is called
     after every window step."""
     settings = settings or GenerationSettings()
-    feats = person_features(conv, model)
-    flags = speaking_flags(conv, feats, vad)
-    x = normalise(model, feats)
-    steps = -(-x.shape[1] // model.window)
-    engine = Engine(model, settings, progress=(lambda s: progress(s, steps)) if progress else None)
-    windows = engine.push(x, flags) + engine.finish()
-    return motion_of(windows, engine, conv, model, settings)
+    with capped(model.threads):
+        feats = person_features(conv, model)
+        flags = speaking_flags(conv, feats, vad)
+        x = normalise(model, feats)
+        steps = -(-x.shape[1] // model.window)
+        engine = Engine(model, settings,
+                        progress=(lambda s: progress(s, steps)) if progress else None)
+        windows = engine.push(x, flags) + engine.finish()
+        return motion_of(windows, engine, conv, model, settings)
 
 
 def motion_of(windows: list[MotionWindow], engine: Engine, conv: Conversation,
