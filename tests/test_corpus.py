@@ -69,6 +69,19 @@ def test_same_seed_same_bytes_with_any_job_count(corpus, tmp_path):
 
 
 @needs_espeak
+def test_same_seed_same_bytes_with_any_blas_thread_count(corpus, tmp_path):
+    """The motion follows audio features computed with matrix products; a BLAS that splits
+    them over other thread counts must not change a byte (it did: OpenBLAS, 1 vs 2)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        synth_corpus(CorpusSpec(tmp_path / "one", 0.01, 7, clip_seconds=12, jobs=1), progress=False)
+    with threadpool_limits(limits=2):
+        synth_corpus(CorpusSpec(tmp_path / "two", 0.01, 7, clip_seconds=12, jobs=1), progress=False)
+    assert _hashes(tmp_path / "one") == _hashes(tmp_path / "two") == _hashes(corpus)
+
+
+@needs_espeak
 def test_different_seed_differs(corpus, tmp_path):
     other = tmp_path / "other"
     synth_corpus(CorpusSpec(other, 12 / 3600, 8, clip_seconds=12), progress=False)
