@@ -49,7 +49,8 @@ def _conversation(args):
     if len(args.conversation) > 2:
         raise InputError("give one conversation file (stereo or mono) or two mono files (A B)")
     audio = args.conversation[0] if len(args.conversation) == 1 else args.conversation
-    return load_conversation(audio, turns=args.turns, words=(args.words_a, args.words_b))
+    return load_conversation(audio, turns=args.turns, words=(args.words_a, args.words_b),
+                             merge_same_voice=not getattr(args, "stereo_as_two", False))
 
 
 def _generate(args):
@@ -71,6 +72,13 @@ def _generate(args):
     return conv, motion
 
 
+def _print_summary(conv, motion) -> None:
+    """The summary line on stdout, and the conversation's note (if any) on stderr."""
+    print(_summary(conv, motion))
+    if conv.note:
+        print(f"note: {conv.note}", file=sys.stderr)
+
+
 def _summary(conv, motion) -> str:
     talk = ", ".join(f"{n} speaks {100 * motion.speaking[p].mean():.0f}%"
                      for p, n in enumerate(motion.names))
@@ -89,7 +97,7 @@ def cmd_generate(args) -> int:
     out = _check_out(args.output)
     conv, motion = _generate(args)
     motion.save(out)
-    print(_summary(conv, motion))
+    _print_summary(conv, motion)
     print(f"wrote {out}")
     return 0
 
@@ -107,7 +115,7 @@ def cmd_run(args) -> int:
         raise InputError("--robots needs two robots, one per person")
     rate = rate_arg(args.rate)
     conv, motion = _generate(args)
-    print(_summary(conv, motion))
+    _print_summary(conv, motion)
     if motion_out:
         motion.save(motion_out)
         print(f"wrote {motion_out}")
@@ -147,7 +155,7 @@ def cmd_demo(args) -> int:
         args.model, args.turns, args.style_from = None, None, None
         args.temperature, args.top_k = 1.0, 0
         conv, motion = _generate(args)
-        print(_summary(conv, motion))
+        _print_summary(conv, motion)
         print(_turn_summary(motion))
         audio = EXAMPLE / "conversation.wav"
     out.mkdir(parents=True, exist_ok=True)
@@ -193,6 +201,9 @@ def _generation_args(p) -> None:
     p.add_argument("--top-k", type=int, default=0, help="sample from the k likeliest codes (0 = all)")
     p.add_argument("--style-from", metavar="WAV",
                    help="take the motion style (emotion) from another recording")
+    p.add_argument("--stereo-as-two", action="store_true",
+                   help="read a stereo file as A = left, B = right even when both channels carry "
+                        "the same voice")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

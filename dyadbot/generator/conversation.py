@@ -2,7 +2,9 @@
 
 Accepted: one stereo file (person A = left channel, B = right), two mono files (A, B), or
 one mono file — with a turns file (both people's turns in the one channel) or without (one
-person talks, the other listens). Word-timed transcripts per person are optional. Every
+person talks, the other listens). A stereo file whose two channels carry the same voice (a
+mono recording saved as stereo) is read as that mono recording, with a `note` saying so.
+Word-timed transcripts per person are optional. Every
 problem is one `ConversationError` line: a missing, empty or undecodable file, a rate
 outside 16–48 kHz, more than two channels, audio shorter than `MIN_SECONDS`, all-zero audio,
 two files of different lengths, a turns file or transcript that runs past the audio.
@@ -26,6 +28,11 @@ from dyadbot.generator.turns import TOLERANCE_S, Turns, read_turns
 MIN_RATE, MAX_RATE = 16000, 48000
 MIN_SECONDS = 1.0
 LENGTH_TOLERANCE_S = 0.1
+# Same voice in both channels: |Pearson r| of the samples, best lag within ±1 ms. Measured
+# (docs/generator.md, Inputs): ≥ 0.949 for one voice duplicated (gain, delay, low-pass, noise,
+# mp3), ≤ 0.20 for two voices with −20 dB bleed (0.80 at −6 dB); 0.9 lies between.
+SAME_VOICE_MIN_R = 0.9
+SAME_VOICE_MAX_LAG_S = 0.001
 
 
 @dataclass(frozen=True)
@@ -36,11 +43,13 @@ class Conversation:
     sr: int
     n_frames: int
     names: tuple[str, str]
-    kind: str  # "stereo", "two files", "mono + turns" or "mono, one speaker"
+    kind: str  # "stereo", "two files", "mono + turns", "mono, one speaker", or
+    # "same-voice stereo + turns" / "same-voice stereo, one speaker" (read as mono)
     turns: Turns | None = None
     words: tuple[list[Word] | None, list[Word] | None] = (None, None)
     source: str = ""
     fps: float = 30.0
+    note: str | None = None  # one line for the user about how the input was read
 
     @property
     def duration(self) -> float:
@@ -59,13 +68,16 @@ class Conversation:
 def load_conversation(audio: str | os.PathLike | Sequence[str | os.PathLike],
                       turns: str | os.PathLike | None = None,
                       words: tuple[str | os.PathLike | None, str | os.PathLike | None] = (None, None),
-                      sr: int = 16000, fps: float = 30.0) -> Conversation:
-    """Read and check a conversation (see the module docstring for what is accepted)."""
+                      sr: int = 16000, fps: float = 30.0,
+                      merge_same_voice: bool = True) -> Conversation:
+    """Read and check a conversation (see the module docstring for what is accepted);
+    `merge_same_voice=False` keeps a stereo file's channels as A and B even when they match."""
     paths = [Path(audio)] if isinstance(audio, str | os.PathLike) else [Path(a) for a in audio]
     if not 1 <= len(paths) <= 2:
         raise ConversationError("give one stereo or mono file, or two mono files (A, B)")
     decoded = [read_checked(p) for p in paths]
     source = " + ".join(str(p) for p in paths)
+    note = None
     if len(paths) == 2:
         for p, (data, _) in zip(paths, decoded, strict=True):
             if data.shape[0] != 1:
@@ -87,6 +99,12 @@ def load_conversation(audio: str | os.PathLike | Sequence[str | os.PathLike],
         if data.shape[0] == 2:
             signals = (resample(data[0], rate, sr), resample(data[1], rate, sr))
             kind, names = "stereo", ("A", "B")
+            r, lag = channel_similarity(*signals, sr) if merge_same_voice else (0.0, 0)
+            if abs(r) >= SAME_VOICE_MIN_R:
+                mono = merge_channels(*signals, r, lag)
+                signals = (mono, mono)
+                kind = "same-voice stereo + turns" if turns else "same-voice stereo, one speaker"
+                note = _same_voice_note(paths[0], r, lag / sr, turns is not None)
         else:
             mono = resample(data[0], rate, sr)
             signals = (mono, mono)
@@ -105,7 +123,59 @@ def load_conversation(audio: str | os.PathLike | Sequence[str | os.PathLike],
             names = (table.names[0], "B" if table.names[0] != "B" else "A")
     word_lists = tuple(_words(w, duration) for w in words)
     return Conversation(signals, sr, frame_count(signals[0].size, sr, fps), names, kind, table,
-                        word_lists, source, fps)
+                        word_lists, source, fps, note)
+
+
+def channel_similarity(a: np.ndarray, b: np.ndarray, sr: int) -> tuple[float, int]:
+    """(signed Pearson r, lag in samples) of two equal-length channels at the lag within
+    ±`SAME_VOICE_MAX_LAG_S` where |r| is largest; DC removed. r pairs a[i] with b[i + lag].
+    Gain, polarity and a small delay between channels leave |r| near 1 (same voice); two
+    people's voices, even with −20 dB of each in the other's microphone, stay far below."""
+    a = a.astype(np.float32) - np.float32(a.mean(dtype=np.float64))
+    b = b.astype(np.float32) - np.float32(b.mean(dtype=np.float64))
+    n = min(a.size, b.size)
+    span = int(round(SAME_VOICE_MAX_LAG_S * sr))
+    span = span if n > 4 * span else 0
+    x = a[span:n - span]
+    xx = float(np.dot(x, x))
+    energy = np.concatenate([[0.0], np.cumsum(np.square(b[:n], dtype=np.float64))])
+    best, best_lag = 0.0, 0
+    for lag in range(-span, span + 1):
+        lo, hi = span + lag, n - span + lag
+        den = np.sqrt(xx * (energy[hi] - energy[lo]))
+        r = float(np.dot(x, b[lo:hi])) / den if den > 0 else 0.0
+        if abs(r) > abs(best):
+            best, best_lag = r, lag
+    return float(np.clip(best, -1.0, 1.0)), best_lag
+
+
+def merge_channels(a: np.ndarray, b: np.ndarray, r: float, lag: int) -> np.ndarray:
+    """The mean of the two channels, `b` first aligned to `a` (lag, polarity) so that a
+    delayed or inverted copy adds up instead of cancelling."""
+    b = -b if r < 0 else b
+    if lag:
+        shifted = np.zeros_like(b)
+        if lag > 0:
+            shifted[:b.size - lag] = b[lag:]
+        else:
+            shifted[-lag:] = b[:b.size + lag]
+        b = shifted
+    return (0.5 * (a + b)).astype(np.float32)
+
+
+def _same_voice_note(path: Path, r: float, lag_s: float, has_turns: bool) -> str:
+    """The one line telling the user that a stereo file was read as one voice."""
+    how = f"correlation {abs(r):.3f}"
+    if r < 0:
+        how += ", one channel inverted"
+    if lag_s:
+        how += f", {abs(lag_s) * 1000:.2f} ms apart"
+    if has_turns:
+        return (f"{path}: both channels carry the same voice ({how}); reading it as one "
+                "recording of both people, who speaks when from the turns file.")
+    return (f"{path}: both channels carry the same voice ({how}); reading it as one speaker "
+            "(A talks, B listens). Give a turns file (--turns) if two people share the "
+            "recording.")
 
 
 def read_checked(p: Path) -> tuple[np.ndarray, int]:
