@@ -27,9 +27,9 @@ EXPRESSION_DIM = 100  # FLAME's 100 coefficients, as BEAT2 stores them
 class MotionParams:
     """Sizes and timings of the motion rules (radians, seconds)."""
 
-    # shoulder swing of a loud stroke: 1.8 x BEAT2's p95 shoulder deviation, so that the
-    # corpus's speaking-frame p95 comes out near BEAT2's (strokes are brief excursions)
-    stroke_size: float = round(1.8 * BEAT2.shoulder_dev_p95, 3)
+    # shoulder swing of a loud stroke: 1.2 x BEAT2's p95 shoulder deviation (strokes ride on
+    # the gesture-unit hold below, which carries the rest of the arm's excursion)
+    stroke_size: float = round(1.2 * BEAT2.shoulder_dev_p95, 3)
     elbow_ratio: float = round(BEAT2.elbow_dev_p95 / BEAT2.shoulder_dev_p95, 3)  # elbow / shoulder (BEAT2 p95s)
     wrist_ratio: float = round(0.5 * BEAT2.wrist_dev_p95 / BEAT2.shoulder_dev_p95, 3)  # wrist flick
     prep: float = 0.6  # preparation starts this long before the stroke
@@ -46,6 +46,36 @@ class MotionParams:
     smile_decay: float = 0.6
     happy_smile: float = 0.3  # a happy speaker's baseline smile, in smile_size units
     head_noise: tuple[float, float, float] = (0.035, 0.08, 0.08)  # slow head wander std: pitch, yaw, roll
+    # gesture units (McNeill): strokes of one arm less than `unit_gap` apart share one hold in
+    # gesture space (hands up in front of the chest), reached over `unit_rise` before the
+    # first preparation and let go over `unit_release` after the last retraction. Each unit
+    # draws its own posture (shoulder forward / open, elbow bend, wrist) and hand shape.
+    unit_gap: float = 1.6
+    unit_rise: float = 0.45
+    unit_release: float = 0.7
+    unit_forward: tuple[float, float] = (0.1, 0.32)  # shoulder raise forward (rad)
+    unit_open: tuple[float, float] = (-0.1, 0.25)  # shoulder opening (rad)
+    unit_elbow: tuple[float, float] = (0.45, 1.05)  # extra elbow bend (rad)
+    unit_swing: float = 0.15  # shoulder swing about the vertical, uniform ± this (rad)
+    unit_wrist: tuple[float, float, float] = (0.5, 0.15, 0.15)  # wrist posture, uniform ± (rad)
+    wrist_drift: tuple[float, float, float] = (2.5, 1.0, 1.0)  # × unit_drift: flexion leads
+    unit_drift: float = 0.07  # arm drift while holding (std, rad), smoothed by drift_sigma
+    drift_sigma: float = 0.1
+    hand_drift: float = 0.15  # finger curl drift while holding (std, rad) ...
+    hand_sigma: float = 0.07  # ... smoothed by this (fingers move quicker than arms)
+    collar_share: float = 0.2  # the collar (shoulder blade) follows this share of the shoulder
+    collar_drift: float = 0.05  # and moves on its own while gesturing (std, rad)
+    hand_shape: float = 0.33  # finger curl change per unit and per stroke (std, rad)
+    thumb_shape: float = 0.2
+    # speech-driven head motion: band-limited noise (smoothed by speech_head_sigma) during
+    # the person's own turns, scaled by 0.4 + loudness (real speakers' heads move with their
+    # speech at about 1 Hz; BEAT2's head speed/std is 5.5 s^-1)
+    speech_head: tuple[float, float, float] = (0.035, 0.045, 0.03)  # std: pitch, yaw, roll
+    speech_head_sigma: float = 0.13
+    speech_spine: float = 0.025  # torso sway with speech (std, rad, spine1 and spine2)
+    listener_head: tuple[float, float, float] = (0.018, 0.025, 0.018)  # small quick head motion
+    listener_head_sigma: float = 0.15
+    jaw_sigma: float = 2.0  # frames of smoothing of the loudness before it opens the jaw
     spine_noise: float = 0.012
     arm_noise: float = 0.03
     noise_sigma: float = 0.6  # seconds: smoothing of the wander
@@ -190,6 +220,74 @@ class _Deltas:
         return poses
 
 
+def gesture_units(strokes: list[Stroke], p: MotionParams
+                  ) -> list[tuple[str, float, float, str, list[Stroke]]]:
+    """(side, hold start, hold end, emotion, strokes) of each gesture unit: the strokes of one
+    arm less than `unit_gap` apart, held in gesture space from the first preparation to the
+    last retraction."""
+    units = []
+    for side in ("left", "right"):
+        mine = sorted((s for s in strokes if s.hand in (side, "both")), key=lambda s: s.time)
+        group: list[Stroke] = []
+        for s in [*mine, None]:
+            if group and (s is None or s.time - group[-1].time > p.unit_gap):
+                units.append((side, group[0].time - p.prep, group[-1].time + p.stroke_half + p.retract,
+                              group[0].emotion, group))
+                group = []
+            if s is not None:
+                group.append(s)
+    return units
+
+
+def hold_envelope(t: np.ndarray, a: float, b: float, p: MotionParams) -> np.ndarray:
+    """0 → 1 over `unit_rise` before `a`, 1 until `b`, → 0 over `unit_release`."""
+    out = np.zeros_like(t)
+    up = (t >= a - p.unit_rise) & (t < a)
+    out[up] = 0.5 * (1 - np.cos(np.pi * (t[up] - a + p.unit_rise) / p.unit_rise))
+    out[(t >= a) & (t <= b)] = 1.0
+    down = (t > b) & (t < b + p.unit_release)
+    out[down] = 0.5 * (1 + np.cos(np.pi * (t[down] - b) / p.unit_release))
+    return out
+
+
+def _add_unit(arm: dict[str, np.ndarray], t: np.ndarray, a: float, b: float, emotion: str,
+              members: list[Stroke], p: MotionParams, rng: np.random.Generator, side: str) -> None:
+    """One gesture unit's hold posture, drift and hand shapes onto one arm's deltas."""
+    gain = GESTURE[emotion][2]
+    fwd = rng.uniform(*p.unit_forward) * gain
+    opening = rng.uniform(*p.unit_open) + (0.15 if emotion == "happy" else 0.0)
+    bend = rng.uniform(*p.unit_elbow)
+    swing = rng.uniform(-p.unit_swing, p.unit_swing)
+    wrist = rng.uniform(-1.0, 1.0, 3) * np.asarray(p.unit_wrist)
+    shape = rng.normal(0.0, p.hand_shape, len(_FINGERS))
+    thumb = rng.normal(0.0, p.thumb_shape, 3)
+    lo, hi = np.searchsorted(t, [a - p.unit_rise, b + p.unit_release])
+    if hi <= lo:
+        return
+    tt = t[lo:hi]
+    h = hold_envelope(tt, a, b, p)[:, None]
+    fps = 1.0 / (t[1] - t[0]) if t.size > 1 else 30.0
+    def noise(n: int, sigma: float, size: float) -> np.ndarray:
+        x = gaussian_filter1d(rng.standard_normal((tt.size, n)), sigma * fps, axis=0, mode="nearest")
+        return size * x / np.maximum(x.std(axis=0), 1e-9)
+
+    drift = noise(9, p.drift_sigma, p.unit_drift)
+    drift[:, 3:6] *= 1.8  # the forearm moves more than the upper arm
+    drift[:, 6:9] *= np.asarray(p.wrist_drift)[None, :]
+    collar = noise(3, p.drift_sigma, p.collar_drift)
+    fingers = noise(len(_FINGERS), p.hand_sigma, p.hand_drift)
+    arm["shoulder"][lo:hi] += h * (_mirror((-fwd, swing, opening), side)[None, :] + drift[:, 0:3])
+    arm["collar"][lo:hi] += h * collar
+    arm["elbow"][lo:hi] += h * (_mirror((0.0, -bend, 0.0), side)[None, :] + drift[:, 3:6])
+    arm["wrist"][lo:hi] += h * (_mirror(tuple(wrist), side)[None, :] + drift[:, 6:9])
+    arm["curl"][lo:hi] += h * (shape[None, :] + fingers)
+    arm["thumb"][lo:hi] += h * thumb[None, :]
+    for s in members:  # each stroke reshapes the hand on its way
+        g = gesture_profile(tt - s.time, p)[:, None]
+        arm["curl"][lo:hi] += g * rng.normal(0.0, p.hand_shape, len(_FINGERS))[None, :]
+        arm["thumb"][lo:hi] += g * rng.normal(0.0, p.thumb_shape, 3)[None, :]
+
+
 def person_motion(inp: PersonInput, p: MotionParams, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """(poses (T, 165), expressions (T, 100)) of one person."""
     T, fps = inp.loudness.size, inp.fps
@@ -214,7 +312,8 @@ def person_motion(inp: PersonInput, p: MotionParams, rng: np.random.Generator) -
 
     # beat gestures: shoulder swing and elbow bend follow the gesture profile
     arm = {s: {"shoulder": np.zeros((T, 3)), "elbow": np.zeros((T, 3)), "wrist": np.zeros((T, 3)),
-               "open": np.zeros(T)}
+               "open": np.zeros(T), "curl": np.zeros((T, len(_FINGERS))), "thumb": np.zeros((T, 3)),
+               "collar": np.zeros((T, 3))}
            for s in ("left", "right")}
     for s in inp.strokes:
         direction, elbow, _, opening = GESTURE[s.emotion]
@@ -227,15 +326,22 @@ def person_motion(inp: PersonInput, p: MotionParams, rng: np.random.Generator) -
             flick = _mirror((0.0, 0.0, -p.wrist_ratio), side)  # the hand tips down with the beat
             arm[side]["wrist"][lo:hi] += g[:, None] * flick[None, :]
             arm[side]["open"][lo:hi] += opening * g / max(p.stroke_size, 1e-6)
+    units = gesture_units(inp.strokes, p)
+    for side, a, b, emotion, members in units:
+        _add_unit(arm[side], t, a, b, emotion, members, p, rng, side)
     for side, sign in (("left", -1.0), ("right", 1.0)):
         d.add(f"{side}_shoulder", arm[side]["shoulder"])
+        d.add(f"{side}_collar", p.collar_share * arm[side]["shoulder"] + arm[side]["collar"])
         d.add(f"{side}_elbow", arm[side]["elbow"])
         d.add(f"{side}_wrist", arm[side]["wrist"])
         for finger in _FINGERS:
             for level, curl in enumerate(BEAT2.finger_curl):
                 z = np.zeros((T, 3))
                 z[:, 2] = -sign * curl * np.clip(arm[side]["open"], -0.5, 1.0)  # open = less curl
+                z[:, 2] += sign * arm[side]["curl"][:, _FINGERS.index(finger)] * (1.0 - 0.3 * level)
                 d.add(f"{side}_{finger}{level + 1}", z)
+        for level in range(3):
+            d.add(f"{side}_thumb{level + 1}", arm[side]["thumb"] * (1.0 - 0.3 * level) * _mirror((1, 1, 1), side))
 
     # nods: head (and a share on the neck) pitches down and back up
     nod = np.zeros(T)
@@ -266,11 +372,25 @@ def person_motion(inp: PersonInput, p: MotionParams, rng: np.random.Generator) -
     d.add("neck", p.neck_share * head)
     for joint in ("spine1", "spine2"):
         d.add(joint, wander(p.spine_noise))
-    for joint in ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow"):
+    for joint in ("left_shoulder", "right_shoulder", "left_elbow", "right_elbow", "left_wrist", "right_wrist"):
         d.add(joint, wander(p.arm_noise))
 
+    # speech-driven head motion while holding the floor, quicker small motion while listening
+    def quick(size, sigma) -> np.ndarray:
+        x = gaussian_filter1d(rng.standard_normal((T, 3)), sigma * fps, axis=0, mode="reflect")
+        return np.asarray(size) * x / np.maximum(x.std(axis=0), 1e-9)
+
+    talking = settled(inp.speaking)
+    loud = gaussian_filter1d(np.clip(inp.loudness, 0.0, 1.0), 0.2 * fps)
+    head = quick(p.speech_head, p.speech_head_sigma) * (talking * (0.4 + loud))[:, None]
+    head += quick(p.listener_head, p.listener_head_sigma) * settled(inp.listening)[:, None]
+    for joint in ("spine1", "spine2"):
+        d.add(joint, quick(p.speech_spine, 2 * p.speech_head_sigma) * (talking * (0.4 + loud))[:, None])
+    d.add("head", (1 - p.neck_share) * head)
+    d.add("neck", p.neck_share * head)
+
     # jaw and mouth from the energy envelope of their own channel
-    env = np.clip(inp.loudness, 0.0, 1.0)
+    env = np.clip(gaussian_filter1d(inp.loudness, p.jaw_sigma), 0.0, 1.0)
     d.add("jaw", np.stack([p.jaw_max * env, np.zeros(T), np.zeros(T)], axis=1))
     for k, w in L.EXPRESSION_CUES["mouth_open"].items():
         expr[:, k] += p.mouth_open * w * env

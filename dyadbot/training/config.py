@@ -64,6 +64,10 @@ class VQConfig:
     beta: float = 0.25  # commitment weight
     dead_after: int = 100  # steps unused before a code is re-initialised
     vel_weight: float = 1.0  # weight of the velocity L1 term
+    # loss weight of the neck and head columns in body streams: nods and turns are a few of
+    # the body's 78 columns and small next to the arms, and with weight 1 the round trip
+    # shrank a listener's nod from 0.123 rad to 0.007 rad (docs/evaluation.md)
+    head_weight: float = 3.0
     seq_len: int = 64  # frames per training window
     hop: int = 8  # frames between training windows
     optim: OptimConfig = field(default_factory=lambda: OptimConfig(steps=2000, lr=1e-3))
@@ -79,6 +83,7 @@ class VQConfig:
         _require(self.res_blocks >= 0, "vq.res_blocks must be >= 0")
         _require(0 < self.decay < 1, f"vq.decay must be in (0, 1), got {self.decay}")
         _require(self.beta >= 0 and self.vel_weight >= 0, "vq.beta and vq.vel_weight must be >= 0")
+        _require(self.head_weight > 0, f"vq.head_weight must be > 0, got {self.head_weight}")
         self.optim.check("vq.optim")
 
 

@@ -19,11 +19,12 @@ from dyadbot.training.data import (
     stream_windows,
 )
 from dyadbot.training.loop import LoopSettings, StepResult, TrainResult, TrainTask, train
-from dyadbot.training.parts import VQ_STREAMS, part_dim, stream
+from dyadbot.training.parts import VQ_STREAMS, part_dim, part_layout, stream
 from dyadbot.training.sources import Clip
 from dyadbot.training.vqvae import MotionVQVAE
 
 KIND = "vqvae"
+HEAD_JOINTS = ("neck", "head")  # the joints `vq.head_weight` weighs
 MAX_VAL_WINDOWS = 512
 
 
@@ -64,8 +65,18 @@ def vqvae_task(cfg: TrainConfig, clips: Sequence[Clip], stream_name: str,
             "dim": dim, "n_expr": cfg.n_expr, "motion_stats": stats.to_dict(),
             "data": {**data_description(clips, data_note), "train_windows": len(windows),
                      "val_windows": len(val_windows), "val_clips": list(split.val_clips)}}
-    return TrainTask(KIND, lambda: MotionVQVAE(dim, v, stats.mean, stats.std), dataset, step,
-                     v.optim, meta, evaluate)
+    weights = loss_weights(st.part, cfg.n_expr, v.head_weight)
+    return TrainTask(KIND, lambda: MotionVQVAE(dim, v, stats.mean, stats.std, weights), dataset,
+                     step, v.optim, meta, evaluate)
+
+
+def loss_weights(part: str, n_expr: int, head_weight: float) -> np.ndarray:
+    """Per-column loss weights: `head_weight` on the neck and head of a body part, else 1."""
+    w = np.ones(part_dim(part, n_expr))
+    for name, a, b in part_layout(part, n_expr):
+        if name in HEAD_JOINTS:
+            w[a:b] = head_weight
+    return w
 
 
 def evaluate_vq(model: MotionVQVAE, x: torch.Tensor) -> dict[str, float]:

@@ -4,7 +4,8 @@ One instance per stream (speaker body, speaker hands, listener face, listener bo
 hands). Input and output are a part's raw 6D(+expression) features (B, T, D); the model
 normalises with the training statistics it holds as buffers, so exported graphs take and
 give raw features. Loss: L1 reconstruction + `vel_weight` × L1 of frame differences +
-β × commitment, all in normalised units.
+β × commitment, all in normalised units; the reconstruction and velocity terms weigh each
+column by `weights` (mean 1; the trainer gives the neck and head `vq.head_weight`).
 """
 
 from __future__ import annotations
@@ -79,8 +80,12 @@ class VQOutput:
 
 class MotionVQVAE(nn.Module):
     def __init__(self, dim: int, cfg: VQConfig, mean: np.ndarray | None = None,
-                 std: np.ndarray | None = None):
+                 std: np.ndarray | None = None, weights: np.ndarray | None = None):
         super().__init__()
+        w = np.ones(dim) if weights is None else np.asarray(weights, dtype=np.float64)
+        # loss only: not part of the state, so checkpoints without it still load
+        self.register_buffer("weights", torch.as_tensor(w / w.mean(), dtype=torch.float32),
+                             persistent=False)
         self.dim, self.cfg = dim, cfg
         self.register_buffer("mean", torch.as_tensor(np.zeros(dim) if mean is None else mean,
                                                      dtype=torch.float32).clone())
@@ -109,8 +114,8 @@ class MotionVQVAE(nn.Module):
         xn = (x - self.mean) / self.std
         q = self.quantizer(self.encoder(xn.transpose(1, 2)))
         yn = self.decoder(q.quantized).transpose(1, 2)
-        rec = F.l1_loss(yn, xn)
-        vel = F.l1_loss(yn[:, 1:] - yn[:, :-1], xn[:, 1:] - xn[:, :-1])
+        rec = ((yn - xn).abs() * self.weights).mean()
+        vel = (((yn[:, 1:] - yn[:, :-1]) - (xn[:, 1:] - xn[:, :-1])).abs() * self.weights).mean()
         loss = rec + self.cfg.vel_weight * vel + self.cfg.beta * q.commit_loss
         metrics = {"rec_l1": float(rec.detach()), "vel_l1": float(vel.detach()),
                    "commit": float(q.commit_loss.detach()),
