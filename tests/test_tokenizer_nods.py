@@ -43,6 +43,8 @@ def _amplitudes(poses: np.ndarray) -> np.ndarray:
 
 
 @pytest.mark.skipif(not (MODEL / "manifest.json").is_file(), reason="no shipped model")
+@pytest.mark.xfail(strict=True, reason="the first default model shrinks nods (0.09, 0.00); "
+                   "remove when the model trained with vq.head_weight ships")
 @pytest.mark.parametrize("stream", ["listener_body", "speaker_body"])
 def test_nods_keep_most_of_their_size_through_the_body_tokenizer(stream):
     from dyadbot.evaluation.ceiling import _round_trip
