@@ -1,8 +1,8 @@
 """Bus streaming with both shipped robots at once, against emulators with 1 Mbps wire timing.
 
 Each robot's bus is served by `dyadbot emulate --robot NAME --wire-timing` in its own
-process (as a real bus is served by its own hardware); the streamers run here, one thread
-per bus, through the real vendor SDKs.
+process (as a real bus is served by its own hardware); the streamers run in `play`'s bus
+process, one thread per bus, through the real vendor SDKs.
 
 1. Both buses at 100 Hz for 10 s: achieved rate, period jitter p50/p99 (target p99 ≤ 2 ms),
    missed deadlines and the CPU use of this process.
@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -74,13 +75,18 @@ def process_cpu_s(pid: int) -> float:
 
 def play_both(robots, ports, rates: dict[str, float], seconds: float) -> tuple[dict, float, float]:
     """Both robots in one run (shared start, each bus at its own rate); returns telemetry per
-    robot, wall seconds and CPU seconds of this process."""
+    robot, wall seconds and CPU seconds of the bus process that streamed them."""
     opts = PlayOptions(settings=StreamSettings(min_move_s=0.3, realtime=REALTIME, sdk_tick=SDK_TICK), rates=rates,
                        status=False, handle_signals=False)
-    wall0, cpu0 = time.monotonic(), time.process_time()
+    wall0, cpu0 = time.monotonic(), _children_cpu_s()
     rep = play_trajectory(sine_trajectory(robots, seconds), ports, robots, opts)
-    wall, cpu = time.monotonic() - wall0, time.process_time() - cpu0
+    wall, cpu = time.monotonic() - wall0, _children_cpu_s() - cpu0  # the bus process, reaped by now
     return {n: {**r.telemetry, "fault": r.fault} for n, r in rep.robots.items()}, wall, cpu
+
+
+def _children_cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def main() -> None:
@@ -113,7 +119,7 @@ def main() -> None:
             print(f"   {name:9s} achieved {t['rate_hz']:7.2f} Hz  jitter p50 {t['jitter_p50_ms']:.3f} ms  "
                   f"p99 {t['jitter_p99_ms']:.3f} ms  max {t['jitter_max_ms']:.2f} ms  missed {t['missed_deadlines']}  "
                   f"retries {t['read_retries']}  fault {t['fault']}")
-        print(f"   CPU use of the streaming process: {100 * cpu / wall:.1f} % of one core "
+        print(f"   CPU use of the bus process (the streaming): {100 * cpu / wall:.1f} % of one core "
               f"({cpu:.2f} s CPU over {wall:.2f} s); the two emulator processes: {100 * emu_cpu / wall:.1f} %\n")
 
         limits = {}

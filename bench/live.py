@@ -4,8 +4,8 @@ The recording (default: the bundled example conversation) gets a short loud voic
 ("onset") every 0.9–1.5 s at a random phase, alternately in A's and B's channel; it is
 played through the file source in real time, through the causal generator, the streaming
 retarget and the goal feeds, to two emulated buses, each served by `dyadbot emulate` in its
-own process (as real buses are served by their own hardware), so the CPU figure is that of
-the live process alone. For every onset: the time from the sound reaching the input to the
+own process (as real buses are served by their own hardware), so the CPU figures are those
+of the live process and of its bus process (the control loops) alone. For every onset: the time from the sound reaching the input to the
 first servo command of the first motion window made from audio that contained it, split
 into audio buffering, feature look-ahead, model step, retarget and bus (docs/live.md).
 Then, with `--soak-minutes`, the same file looped for that long: memory (RSS) over the run.
@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import resource
 import subprocess
 import sys
 import time
@@ -31,6 +32,7 @@ sys.path.insert(0, str(ROOT))
 
 from dyadbot.audio import load_audio  # noqa: E402
 from dyadbot.bus.play import PlayOptions  # noqa: E402
+from dyadbot.bus.streamer import StreamSettings  # noqa: E402
 from dyadbot.generator import load_model  # noqa: E402
 from dyadbot.live.file_source import FileSource  # noqa: E402
 from dyadbot.live.latency import PARTS, summary  # noqa: E402
@@ -40,8 +42,12 @@ from dyadbot.robot import load_robot  # noqa: E402
 SR = 16000
 
 
+REALTIME = False  # --realtime: control threads and emulators at SCHED_FIFO (root / CAP_SYS_NICE)
+
+
 def emulator(name: str) -> tuple[subprocess.Popen, str]:
-    p = subprocess.Popen([str(ROOT / ".venv/bin/dyadbot"), "emulate", "--robot", name],
+    p = subprocess.Popen([str(ROOT / ".venv/bin/dyadbot"), "emulate", "--robot", name,
+                          *(["--realtime"] if REALTIME else [])],
                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     path = p.stdout.readline().strip()
     time.sleep(0.5)  # let the fresh process finish its imports before the first ping
@@ -63,7 +69,8 @@ def with_onsets(x: np.ndarray, seed: int = 0) -> tuple[np.ndarray, list[int]]:
 
 
 def run(source, model, robots, ports, onsets=(), telemetry=None):
-    opts = LiveOptions(play=PlayOptions(status=False, handle_signals=True), onsets=tuple(onsets),
+    opts = LiveOptions(play=PlayOptions(settings=StreamSettings(realtime=REALTIME), status=False,
+                                        handle_signals=True), onsets=tuple(onsets),
                        status=False, telemetry_path=telemetry, note=lambda m: None)
     return run_live(source, model, robots, ports, options=opts)
 
@@ -74,7 +81,11 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=40.0)
     ap.add_argument("--soak-minutes", type=float, default=0.0)
     ap.add_argument("--model", default=str(ROOT / "dyadbot/models/default"))
+    ap.add_argument("--realtime", action="store_true",
+                    help="control threads and emulators at real-time priority (as `live --realtime`)")
     a = ap.parse_args()
+    global REALTIME
+    REALTIME = a.realtime
     model = load_model(a.model)
     robots = [load_robot("desk-dxl"), load_robot("desk-sts")]
     procs = [emulator(r.name) for r in robots]
@@ -85,10 +96,15 @@ def main() -> int:
         reps = int(np.ceil(a.seconds * SR / y.shape[1]))
         x = np.tile(y, (1, reps))[:, : int(a.seconds * SR)].astype(np.float32)
         x, onsets = with_onsets(x)
+        kids0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         rep = run(FileSource(samples=x, sr=SR), model, robots, ports, onsets)
+        kids = resource.getrusage(resource.RUSAGE_CHILDREN)  # the bus process, reaped at the end
+        bus_cpu = (kids.ru_utime + kids.ru_stime) - (kids0.ru_utime + kids0.ru_stime)
         parts = [p for _, p in rep.onsets if p is not None]
         print(f"input: {a.input}, {a.seconds:g} s, {len(onsets)} onsets ({len(parts)} answered); "
-              f"load average {load0:.1f} → {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
+              f"load average {load0:.1f} → {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; "
+              f"control threads {'SCHED_FIFO' if REALTIME else 'normal priority'}; "
+              f"ended: {rep.stop_reason or 'end of recording'} ({rep.fault or 'no fault'})")
         s = summary(parts)
         print(f"onset → first servo command: p50 {s['total']['p50']:.0f} ms, p95 {s['total']['p95']:.0f} ms "
               "(target p95 ≤ 200 ms)")
@@ -100,7 +116,8 @@ def main() -> int:
         print(f"newest sound of each window → its first command: p50 {w['p50']:.0f} ms, p95 {w['p95']:.0f} ms")
         print(f"playout delay: median {np.median(d):.0f} ms, range {d.min():.0f}–{d.max():.0f} ms; "
               f"generator step p50 {np.percentile(st, 50):.0f} ms p99 {np.percentile(st, 99):.0f} ms")
-        print(f"CPU of the live process: {rep.cpu_cores:.2f} cores over {rep.wall_s:.1f} s (target ≤ 1.5)")
+        print(f"CPU of the live process: {rep.cpu_cores:.2f} cores over {rep.wall_s:.1f} s (target ≤ 1.5); "
+              f"of its bus process: {bus_cpu / max(rep.wall_s, 1e-9):.2f} cores")
         for n, f in rep.feeds.items():
             print(f"{n}: {f['goals_played']} goals played, {f['goals_late']} late, {f['goals_repeated']} repeated, "
                   f"{f['idle_episodes']} idle gaps ({f['idle_ticks']} ticks, {f['idle_announced']} announced)")

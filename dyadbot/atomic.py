@@ -1,6 +1,7 @@
 """Atomic file output: write to a temporary file beside the target, then rename.
 
 A crash, an exception or Ctrl-C while writing never leaves a half-written output file.
+`check_writable` proves, before any long work starts, that an output can be written at all.
 """
 
 from __future__ import annotations
@@ -21,6 +22,32 @@ def _umask() -> int:
     return mask
 
 
+def check_writable(path: str | os.PathLike, what: str = "output", folder: bool = False) -> Path:
+    """Refuse (InputError, one line) an output that could not be written: its folder is
+    missing or does not take new files (read-only, no permission, a full disk's metadata).
+    `folder=True`: `path` is an output folder (it, or the nearest folder above it that exists,
+    must take new files). Probes with an unnamed temporary file; nothing is left behind."""
+    target = Path(path)
+    if folder and target.exists() and not target.is_dir():
+        raise InputError(f"{what} {target}: exists and is not a folder; choose another path")
+    if not folder and target.is_dir():
+        raise InputError(f"{what} {target} is a folder; give a file name")
+    probe = target if folder else (target.parent if str(target.parent) else Path("."))
+    while folder and not probe.exists() and probe != probe.parent:
+        probe = probe.parent if str(probe.parent) else Path(".")
+    if probe.exists() and not probe.is_dir():
+        raise InputError(f"{what} {target}: {probe} is a file, not a folder; choose another path")
+    if not probe.is_dir():
+        raise InputError(f"{what} {target}: folder {probe} does not exist; create it first")
+    try:
+        with tempfile.TemporaryFile(dir=probe):
+            pass
+    except OSError as e:
+        raise InputError(f"{what} {target}: cannot write into folder {probe} ({e.strerror or e}); "
+                         "choose a folder you can write to") from None
+    return target
+
+
 @contextlib.contextmanager
 def atomic_dir(target: str | os.PathLike) -> Iterator[Path]:
     """Yield a fresh hidden folder beside `target` to fill; on success it replaces `target`
@@ -29,7 +56,11 @@ def atomic_dir(target: str | os.PathLike) -> Iterator[Path]:
     The folder gets the usual mode (umask applied; mkdtemp alone gives 0700)."""
     t = Path(target)
     parent = t.parent if str(t.parent) else Path(".")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{t.name}.", suffix=".partial", dir=parent))
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{t.name}.", suffix=".partial", dir=parent))
+    except OSError as e:
+        raise InputError(f"{t}: cannot write into folder {parent} ({e.strerror or e}); "
+                         "choose a folder you can write to") from None
     try:
         os.chmod(tmp, 0o777 & ~_umask())
         yield tmp
@@ -57,7 +88,11 @@ def atomic_output(path: str | os.PathLike) -> Iterator[Path]:
     parent = target.parent if str(target.parent) else Path(".")
     if not parent.is_dir():
         raise InputError(f"{target}: folder {parent} does not exist; create it or choose another -o path")
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".partial{target.suffix}", dir=parent)
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=f".partial{target.suffix}", dir=parent)
+    except OSError as e:
+        raise InputError(f"{target}: cannot write into folder {parent} ({e.strerror or e}); "
+                         "choose a folder you can write to") from None
     os.close(fd)
     tmp = Path(tmp_name)
     os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual permissions

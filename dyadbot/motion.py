@@ -1,7 +1,7 @@
 """DyadMotion: SMPL-X motion of one or two people, the format every motion source produces.
 
 Arrays (P people, T frames):
-    fps          float > 0
+    fps          float in 1..1000 (caps: `dyadbot.limits`)
     poses        (P, T, 165) axis-angle, joints in `dyadbot.smplx_layout` order
     expressions  (P, T, E)   E in {10, 50, 100}
     trans        (P, T, 3)   metres
@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dyadbot import limits
 from dyadbot import smplx_layout as L
 from dyadbot.arrays import frozen, require_finite
 from dyadbot.errors import MotionFormatError
@@ -40,9 +41,7 @@ class DyadMotion:
 
     def __post_init__(self) -> None:
         where = self.source or "motion"
-        fps = float(self.fps)
-        if not np.isfinite(fps) or fps <= 0:
-            raise MotionFormatError(f"{where}: fps is {self.fps!r}; it must be a positive number")
+        fps = limits.check_fps(self.fps, where, MotionFormatError)
         poses = np.asarray(self.poses, dtype=np.float64)
         if poses.ndim != 3 or poses.shape[2] != L.POSE_DIM or poses.shape[0] not in (1, 2):
             raise MotionFormatError(
@@ -51,6 +50,7 @@ class DyadMotion:
         P, T, _ = poses.shape
         if T < 2:
             raise MotionFormatError(f"{where}: motion has {T} frame(s); at least 2 are needed")
+        limits.check_length(T, fps, where, MotionFormatError)
         expr = np.asarray(self.expressions, dtype=np.float64)
         if expr.ndim != 3 or expr.shape[:2] != (P, T) or expr.shape[2] not in L.EXPRESSION_SIZES:
             raise MotionFormatError(
@@ -152,6 +152,14 @@ class DyadMotion:
                 f"{path}: not a DyadMotion file (missing {', '.join(missing)}); "
                 "use `dyadbot retarget` with a BEAT2, AMASS or SHOW file, or re-save it"
             )
-        return cls(float(data["fps"]), data["poses"], data["expressions"], data["trans"],
-                   data["betas"], data["speaking"], tuple(data["names"].tolist()),
-                   str(data["source"]) or str(path))
+        source = str(data["source"]) or str(path)
+        try:
+            fps = float(np.asarray(data["fps"]).reshape(-1)[0])
+            limits.check_fps(fps, str(path), MotionFormatError)
+            return cls(fps, data["poses"], data["expressions"], data["trans"], data["betas"],
+                       data["speaking"], tuple(np.asarray(data["names"]).reshape(-1).tolist()), source)
+        except MotionFormatError as e:
+            msg = str(e)
+            raise MotionFormatError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+        except (TypeError, ValueError, IndexError) as e:
+            raise MotionFormatError(f"{path}: malformed DyadMotion file ({e}); re-save it") from None

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from dyadbot import limits
+from dyadbot.array_headers import EMPTY_ZIP, NPY_MAGIC, ZIP_MAGIC, check_npz_archive
 from dyadbot.atomic import atomic_output
 
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)
@@ -32,22 +34,35 @@ def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
 
 
 def read_npz(path: str | Path, error: type[Exception]) -> dict[str, np.ndarray]:
-    """Load every array of an .npz without pickles, turning every failure into `error`."""
+    """Load every array of an .npz without pickles, turning every failure into `error`.
+
+    The zip directory and every member's npy header are checked against the caps of
+    `dyadbot.limits` before anything is unpacked."""
     p = Path(path)
+    if p.is_dir():
+        raise error(f"{p}: is a folder, not a file; give the path of an .npz file")
     if not p.is_file():
         raise error(f"{p}: file not found; check the path")
-    if p.stat().st_size == 0:
+    size = p.stat().st_size
+    if size == 0:
         raise error(f"{p}: file is empty; re-export it")
+    limits.check_total_bytes(size, "the file", str(p), error)
+    with open(p, "rb") as f:
+        head = f.read(len(NPY_MAGIC))
+    if head == NPY_MAGIC:
+        raise error(f"{p}: holds a single array (.npy data), not an .npz archive of named arrays")
+    if head[:4] not in (ZIP_MAGIC, EMPTY_ZIP):
+        raise error(f"{p}: not a valid .npz file (it is not a zip archive); the file is damaged "
+                    "or in another format, re-export it")
     try:
-        z = np.load(p, allow_pickle=False)
-        if not isinstance(z, np.lib.npyio.NpzFile):
-            raise error(f"{p}: holds a single array, not an .npz archive of named arrays")
-        with z:
+        with zipfile.ZipFile(p) as zf:
+            check_npz_archive(zf, str(p), error)
+        with np.load(p, allow_pickle=False) as z:
             return {k: z[k] for k in z.files}
     except ValueError as e:
         if "allow_pickle" in str(e) or "pickled" in str(e):
             raise error(f"{p}: contains pickled Python objects, which dyadbot never loads; "
                         "re-save the arrays as plain numbers or strings") from None
         raise error(f"{p}: not a readable .npz file ({e}); re-export it") from None
-    except (OSError, EOFError, zipfile.BadZipFile, KeyError) as e:
+    except (OSError, EOFError, zipfile.BadZipFile, KeyError, NotImplementedError, RuntimeError) as e:
         raise error(f"{p}: not a readable .npz file ({type(e).__name__}: {e}); the file may be truncated") from None

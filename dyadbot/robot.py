@@ -3,7 +3,8 @@
 Retargeting reads the joints' limits, caps and rules; the simulator reads the MJCF and the
 servo figures (actuators are built from them, so the TOML is the one source of truth for
 limits and servo strength); the bus drivers read ids, the protocol and the tick conversion.
-The format is documented in docs/robot-description.md.
+The format, its validation and which robot.toml may decide limits are documented in
+docs/robot-description.md.
 """
 
 from __future__ import annotations
@@ -20,10 +21,14 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from dyadbot.errors import RobotDescriptionError
+from dyadbot.robot_mjcf import check_mjcf, resolve_mjcf
+from dyadbot.robot_names import is_robot_name, looks_like_path, name_problem
 from dyadbot.robot_rules import RetargetRule, parse_rule
+from dyadbot.robot_servo import check_servo
 
 SHIPPED_DIR = Path(__file__).parent / "robots"
 PROTOCOLS = ("dynamixel2", "feetech_sts")
+MAX_TOML_BYTES = 2**20
 
 
 def user_config_dir() -> Path:
@@ -123,23 +128,44 @@ def available_robots() -> dict[str, Path]:
 
 
 def load_robot(name_or_path: str | os.PathLike) -> RobotDescription:
-    """Load a robot by shipped/user name (`desk-dxl`) or by a path to its robot.toml or folder."""
-    p = Path(name_or_path)
-    if p.suffix == ".toml" or p.is_dir() or os.sep in str(name_or_path):
-        toml = p / "robot.toml" if p.is_dir() else p
-        if not toml.is_file():
-            raise RobotDescriptionError(f"{toml}: robot description not found; check the path")
-        return parse_robot_file(toml)
+    """A robot the user names: an installed name (`desk-dxl`) or a path to its robot.toml or
+    folder (anything with a path separator, starting with `.` or `~`, or ending in .toml).
+
+    Robot names that come from data files (a trajectory's tracks) must go through
+    `installed_robot`, which never follows a path."""
+    if not looks_like_path(name_or_path):
+        return installed_robot(str(name_or_path))
+    p = Path(name_or_path).expanduser()
+    toml = p / "robot.toml" if p.is_dir() else p
+    if not toml.is_file():
+        raise RobotDescriptionError(f"{toml}: robot description not found; check the path")
+    return parse_robot_file(toml)
+
+
+def installed_robot(name: str) -> RobotDescription:
+    """A shipped or user-installed robot by name only; its folder must be named like it."""
+    problem = name_problem(name)
+    if problem:
+        raise RobotDescriptionError(problem)
     robots = available_robots()
-    if str(name_or_path) not in robots:
+    if name not in robots:
+        hint = f"; to use the folder {name}/ here, give it as a path: ./{name}" if Path(name).is_dir() else ""
         raise RobotDescriptionError(
-            f"unknown robot {str(name_or_path)!r}; known robots: {', '.join(robots) or 'none'} "
-            f"(add your own under {user_config_dir() / 'robots'}/<name>/robot.toml)"
+            f"unknown robot {name!r}; known robots: {', '.join(robots) or 'none'} "
+            f"(add your own under {user_config_dir() / 'robots'}/<name>/robot.toml){hint}"
         )
-    return parse_robot_file(robots[str(name_or_path)])
+    robot = parse_robot_file(robots[name])
+    if robot.name != name:
+        raise RobotDescriptionError(
+            f"{robots[name]}: name = {robot.name!r}, but its folder is {name!r}; name the folder like "
+            "the robot (the folder is how the robot is found)")
+    return robot
 
 
 def parse_robot_file(path: Path) -> RobotDescription:
+    """Read and check one robot.toml (and its MJCF); every error is one line naming the file."""
+    if path.stat().st_size > MAX_TOML_BYTES:
+        raise RobotDescriptionError(f"{path}: larger than {MAX_TOML_BYTES // 1024} KiB; not a robot description")
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
@@ -194,10 +220,11 @@ class _Table:
 def _parse(data: dict, path: Path) -> RobotDescription:
     top = _Table(data, "robot")
     name = top.get("name", str)
+    if not is_robot_name(name):
+        raise RobotDescriptionError(f"'name' = {name!r} is not a robot name: use letters, digits, "
+                                    "'-' and '_' only (at most 64, no dots or slashes)")
     description = top.get("description", str, "")
-    mjcf = (path.parent / top.get("mjcf", str)).resolve()
-    if not mjcf.is_file():
-        raise RobotDescriptionError(f"MJCF file {mjcf} not found; 'mjcf' is relative to robot.toml")
+    mjcf = resolve_mjcf(path.parent, top.get("mjcf", str))
 
     b = _Table(top.get("bus", dict), "[bus]")
     protocol = b.get("protocol", str)
@@ -224,6 +251,8 @@ def _parse(data: dict, path: Path) -> RobotDescription:
     settings = RetargetSettings(soft_margin=r.get("soft_margin", float, 0.05),
                                 smooth_hz=r.positive("smooth_hz", float, 6.0))
     r.done()
+    if settings.soft_margin < 0:
+        raise RobotDescriptionError(f"[retarget]: soft_margin must be >= 0 rad, got {settings.soft_margin}")
 
     raw_joints = top.get("joints", list)
     top.done()
@@ -258,4 +287,7 @@ def _parse(data: dict, path: Path) -> RobotDescription:
         joints.append(spec)
     if len({j.name for j in joints}) != len(joints):
         raise RobotDescriptionError("joint names repeat")
-    return RobotDescription(name, description, mjcf, bus, servo, tuple(joints), settings, path)
+    robot = RobotDescription(name, description, mjcf, bus, servo, tuple(joints), settings, path)
+    check_servo(robot)
+    check_mjcf(mjcf, path.parent, robot.joint_names)
+    return robot

@@ -1,11 +1,14 @@
 """Trajectory: robot joint positions over time, for one or two robots.
 
 Produced by retargeting or by recording from servos; consumed by the MuJoCo check, the
-renderer and the bus streamer. All positions are radians at a fixed rate `fps`.
+renderer and the bus streamer. All positions are radians at a fixed rate `fps` (1..1000 Hz;
+a file is also capped in length, see `dyadbot.limits`). Robots are named, never given by
+path: which robot.toml decides their limits is the command line's choice
+(`dyadbot.robot_choice`).
 
 File layout (.npz, written atomically, read with allow_pickle=False):
     fps            float
-    robots         (R,) str           robot names, in seat order (seat 0, seat 1)
+    robots         (R,) str           robot names (`desk-dxl`, not paths), in seat order
     joints_<i>     (J_i,) str         joint names of robot i
     positions_<i>  (N, J_i) float     radians
     t              (N,) float         optional sample times in seconds (default i / fps)
@@ -20,10 +23,12 @@ from pathlib import Path
 
 import numpy as np
 
+from dyadbot import limits
 from dyadbot.arrays import frozen, require_finite
 from dyadbot.atomic import atomic_output
 from dyadbot.errors import TrajectoryFormatError
 from dyadbot.npz import read_npz, write_npz
+from dyadbot.robot_names import name_problem
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,6 +40,9 @@ class RobotTrack:
     positions: np.ndarray
 
     def __post_init__(self) -> None:
+        problem = name_problem(self.robot)
+        if problem:
+            raise TrajectoryFormatError(f"track robot: {problem}")
         q = np.asarray(self.positions, dtype=np.float64)
         joints = tuple(str(j) for j in self.joints)
         if q.ndim != 2 or q.shape[1] != len(joints):
@@ -64,9 +72,8 @@ class Trajectory:
     t: np.ndarray | None = field(default=None)
 
     def __post_init__(self) -> None:
-        fps = float(self.fps)
-        if not np.isfinite(fps) or fps <= 0:
-            raise TrajectoryFormatError(f"trajectory: fps is {self.fps!r}; it must be positive")
+        fps = limits.check_fps(self.fps, "trajectory", TrajectoryFormatError,
+                               "retarget or record it again at a rate in the range")
         tracks = tuple(self.tracks)
         if not tracks:
             raise TrajectoryFormatError("trajectory has no robot tracks")
@@ -133,15 +140,23 @@ class Trajectory:
             )
         try:
             robots = [str(r) for r in np.asarray(data["robots"]).reshape(-1)]
+            fps = limits.check_fps(float(np.asarray(data["fps"]).reshape(-1)[0]), "", TrajectoryFormatError,
+                                   "retarget or record it again at a rate in the range", what="its rate")
             tracks = []
             for i, robot in enumerate(robots):
                 if f"joints_{i}" not in data or f"positions_{i}" not in data:
-                    raise TrajectoryFormatError(f"{path}: robot {robot!r} has no joints_{i}/positions_{i}")
+                    raise TrajectoryFormatError(f"robot {robot!r} has no joints_{i}/positions_{i}")
+                n = np.shape(data[f"positions_{i}"])[0] if np.ndim(data[f"positions_{i}"]) else 0
+                limits.check_length(n, fps, f"robot {robot!r}", TrajectoryFormatError, "samples")
                 tracks.append(RobotTrack(robot, tuple(data[f"joints_{i}"].tolist()), data[f"positions_{i}"]))
-            return cls(float(data["fps"]), tuple(tracks), str(data.get("source", path)), data.get("t"))
+            traj = cls(fps, tuple(tracks), str(data.get("source", path)), data.get("t"))
+            if traj.t is not None:
+                limits.check_duration(float(traj.t[-1] - traj.t[0]), "", TrajectoryFormatError,
+                                      what="its times 't' span")
+            return traj
         except TrajectoryFormatError as e:
             raise TrajectoryFormatError(f"{path}: {e}") from None
-        except (TypeError, ValueError) as e:
+        except (TypeError, ValueError, IndexError) as e:
             raise TrajectoryFormatError(f"{path}: malformed trajectory ({e})") from None
 
     def to_csv(self, path: str | Path) -> None:

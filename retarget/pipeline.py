@@ -6,12 +6,13 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from dyadbot import limits
 from dyadbot.errors import InputError
 from dyadbot.motion import DyadMotion
 from dyadbot.robot import RobotDescription
 from dyadbot.trajectory import RobotTrack, Trajectory
 from retarget.limits import cap_acceleration, cap_velocity, soft_clamp
-from retarget.resample import resample, smooth
+from retarget.resample import n_output_frames, resample, smooth
 from retarget.rules import PoseRotations, evaluate_rule
 
 DEFAULT_RATE = 100.0
@@ -55,6 +56,12 @@ def retarget_person(motion: DyadMotion, robot: RobotDescription, person: int = 0
     """Map one person of `motion` onto `robot`, at `rate` Hz, within every limit and cap."""
     if not rate > 0:
         raise InputError(f"control rate must be positive, got {rate}")
+    n_out = n_output_frames(motion.n_frames, motion.fps, rate)
+    if n_out > limits.cap("MAX_FRAMES"):
+        raise InputError(
+            f"{motion.source or 'motion'}: {motion.duration:.1f} s at {rate:g} Hz would be {n_out} samples, "
+            f"more than the cap of {limits.cap('MAX_FRAMES'):g}; lower --rate or split the motion "
+            f"({limits.env_name('MAX_FRAMES')} changes the cap)")
     poses = motion.poses[person]
     rot = PoseRotations(poses)
     demand = np.column_stack([

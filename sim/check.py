@@ -135,7 +135,7 @@ class CheckReport:
 
 def check_trajectory(traj: Trajectory, robots: list[RobotDescription] | None = None,
                      spacing: float = DEFAULT_SPACING) -> CheckReport:
-    """Simulate `traj` on its robots (default: load_robot per track) and judge the result."""
+    """Simulate `traj` on its robots (default: the installed robot per track) and judge it."""
     matched = match_tracks(traj, robots)
     scene = build_scene([mt.robot for mt in matched], spacing=spacing)
     command = np.concatenate([mt.positions for mt in matched], axis=1)

@@ -19,11 +19,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import mujoco
 import numpy as np
 
 from dyadbot.errors import RobotDescriptionError
+from dyadbot.mujoco_env import import_mujoco
 from dyadbot.robot import RobotDescription
+from dyadbot.robot_mjcf import check_mjcf, mjcf_spec
+
+mujoco = import_mujoco()
 
 TIMESTEP = 0.002  # s, physics step
 TABLE_HEIGHT = 0.75  # m, height of the table top above the floor
@@ -96,30 +99,18 @@ class Scene:
 
 
 def robot_spec(robot: RobotDescription) -> mujoco.MjSpec:
-    """The robot's MJCF as an `MjSpec`, with limits, damping, armature and actuators added."""
-    try:
-        spec = mujoco.MjSpec.from_file(str(robot.mjcf))
-    except Exception as e:  # mujoco raises ValueError with the parser's message
-        raise RobotDescriptionError(f"{robot.mjcf}: invalid MJCF ({_one_line(e)})") from None
-    mjcf_joints = {j.name for j in spec.joints}
-    missing = [n for n in robot.joint_names if n not in mjcf_joints]
-    extra = sorted(mjcf_joints - set(robot.joint_names))
-    if missing or extra:
-        parts = ([f"robot.toml joints missing from the MJCF: {', '.join(missing)}"] if missing else []) + (
-            [f"MJCF joints without a robot.toml entry: {', '.join(extra)}"] if extra else [])
-        raise RobotDescriptionError(f"{robot.mjcf}: {'; '.join(parts)}; make the joint names agree")
-    if spec.actuators:
-        raise RobotDescriptionError(
-            f"{robot.mjcf}: the MJCF declares actuators; remove them, they are built from robot.toml"
-        )
+    """The robot's MJCF as an `MjSpec`, with limits, damping, armature and actuators added.
+
+    The MJCF was parsed and checked when the robot loaded (`dyadbot.robot_mjcf`); this is a
+    fresh copy of that parse."""
+    check_mjcf(robot.mjcf, robot.path.parent if robot.path else robot.mjcf.parent, robot.joint_names)
+    spec = mjcf_spec(robot.mjcf)
     servo = robot.servo
     to_spec_angle = np.degrees if spec.compiler.degree else (lambda a: a)
     damping = servo.stall_torque / servo.no_load_speed
     on = mujoco.mjtLimited.mjLIMITED_TRUE
     for j in robot.joints:
         jt = spec.joint(j.name)
-        if jt.type != mujoco.mjtJoint.mjJNT_HINGE:
-            raise RobotDescriptionError(f"{robot.mjcf}: joint {j.name!r} must be a hinge")
         jt.range = [float(to_spec_angle(j.lower)), float(to_spec_angle(j.upper))]
         jt.limited = on
         jt.damping = [damping, 0.0, 0.0]  # linear term only (MuJoCo ≥ 3.5 takes a polynomial)
@@ -248,6 +239,3 @@ def _index(model: mujoco.MjModel, robots: list[RobotDescription], spacing: float
     return Scene(model=model, seats=tuple(seats), table_geom_ids=table_geoms,
                  geom_seat=geom_seat, spacing=float(spacing))
 
-
-def _one_line(e: Exception) -> str:
-    return " ".join(str(e).split())

@@ -9,6 +9,9 @@ from __future__ import annotations
 import contextlib
 import math
 import shutil
+import signal
+import subprocess
+import sys
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -64,8 +67,14 @@ def off_rest_positions(robot: RobotDescription, fraction: float = 0.4) -> dict[s
 @contextlib.contextmanager
 def emulators(robot_list, **kwargs) -> Iterator[dict[str, BusEmulator]]:
     """One started emulator per robot (keyword arguments go to BusEmulator.for_robot;
-    `positions` may be a callable robot → positions)."""
+    `positions` may be a callable robot → positions).
+
+    The control loops run in a bus process of their own, so these emulators (threads of the
+    test process) answer them across processes, as hardware does: at real-time priority where
+    the system grants it, so that other jobs on a busy machine cannot starve them into
+    timeouts no real bus has (`realtime=False` to opt out)."""
     started: dict[str, BusEmulator] = {}
+    kwargs.setdefault("realtime", True)
     try:
         for r in robot_list:
             kw = dict(kwargs)
@@ -134,6 +143,65 @@ def copy_robot(robot: RobotDescription, folder: Path, **bus_changes) -> Path:
     (folder / "robot.toml").write_text(text, encoding="utf-8")
     shutil.copy(robot.mjcf, folder / robot.mjcf.name)
     return folder / "robot.toml"
+
+
+@contextlib.contextmanager
+def emulate_processes(names, *extra: str) -> Iterator[dict[str, str]]:
+    """`dyadbot emulate --robot NAME` in processes of their own (as real buses are served by
+    their own hardware): robot name → port path."""
+    procs, paths = [], {}
+    try:
+        for name in names:
+            p = subprocess.Popen([sys.executable, "-m", "dyadbot.cli.main", "emulate", "--robot", name, *extra],
+                                 stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+            procs.append(p)
+            paths[name] = p.stdout.readline().strip()
+            assert paths[name].startswith("/dev/"), f"dyadbot emulate --robot {name} did not start"
+        yield paths
+    finally:
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                p.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+def sdk_registers(protocol: str, path: str, ids, names) -> dict[int, dict[str, int | None]]:
+    """Registers read straight through the vendor's SDK (no dyadbot code, no port lock):
+    servo id → register name → value (None: no answer)."""
+    from dyadbot.bus.vendor import vendor_for
+
+    vendor = vendor_for(protocol)
+    sdk = vendor.sdk
+    port, ph = sdk.PortHandler(path), vendor.make_packet_handler()
+    assert port.openPort() and port.setBaudRate(1_000_000)
+    out: dict[int, dict[str, int | None]] = {}
+    try:
+        for i in ids:
+            out[i] = {}
+            for name in names:
+                reg = vendor.table[name]
+                for _ in range(3):
+                    if reg.size == 1:
+                        value, result, _ = ph.read1ByteTxRx(port, i, reg.address)
+                    else:
+                        value, result, _ = ph.read4ByteTxRx(port, i, reg.address)
+                    if result == sdk.COMM_SUCCESS:
+                        out[i][name] = reg.decode(value)
+                        break
+                else:
+                    out[i][name] = None
+    finally:
+        port.closePort()
+    return out
+
+
+def dyadbot_cli(*args: str, **kw) -> subprocess.Popen:
+    """A real `dyadbot` process (the console command's module) on this checkout."""
+    return subprocess.Popen([sys.executable, "-m", "dyadbot.cli.main", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
 
 
 __all__ = ["FaultPlan", "ROBOT_NAMES"]

@@ -109,10 +109,11 @@ def test_corrupt_calibration(dxl_traj, capsys):
     with emulators([load_robot("desk-dxl")]) as emus:
         assert main(["play", str(dxl_traj), "--port", f"desk-dxl={emus['desk-dxl'].path}", "--force"]) == 2
         _nothing_moved(emus["desk-dxl"])
-    line = _one_error_line(capsys)
-    assert "is corrupt" in line and "dyadbot calibrate --robot desk-dxl" in line
-    path.write_text("{ not json")
-    assert main(["play", str(dxl_traj), "--port", "desk-dxl=/dev/null", "--force"]) == 2
+        line = _one_error_line(capsys)
+        assert "is corrupt" in line and "dyadbot calibrate --robot desk-dxl" in line
+        path.write_text("{ not json")
+        assert main(["play", str(dxl_traj), "--port", f"desk-dxl={emus['desk-dxl'].path}", "--force"]) == 2
+        _nothing_moved(emus["desk-dxl"])
     assert "is corrupt" in _one_error_line(capsys)
 
 

@@ -100,25 +100,37 @@ def test_played_trajectory_arrives_safely_on_both_buses():
             assert t["ticks"] == res.ticks and t["rate_hz"] > 0.9 * rate
 
 
-def test_ctrl_c_eases_to_rest_and_turns_torque_off():
+def test_ctrl_c_holds_and_turns_torque_off_within_half_a_second():
+    """Ctrl-C brakes to a standstill where the joints are and turns torque off: safe within
+    0.5 s of the signal (DESIGN.md's target), with no second Ctrl-C. (It used to ease to the
+    rest pose first, which took 1-1.7 s.)"""
     rs = robots()
     traj = gentle_trajectory(rs, seconds=3.0)
     opts = fast_options(100.0)
     opts.handle_signals = True
+    sent: list[float] = []
+
+    def interrupt():
+        sent.append(time.monotonic())
+        os.kill(os.getpid(), signal.SIGINT)
+
     before = signal.getsignal(signal.SIGINT)  # Python's default, or SIG_IGN in a background job
     with emulators(rs) as emus:
-        timer = threading.Timer(0.9, os.kill, (os.getpid(), signal.SIGINT))
-        timer.start()
+        timers = []
+        opts.on_armed = lambda _: timers.append(threading.Timer(0.9, interrupt)) or timers[-1].start()
         try:
             report = play_trajectory(traj, {n: e.path for n, e in emus.items()}, rs, opts)
         finally:
-            timer.cancel()
+            for t in timers:
+                t.cancel()
         assert report.interrupted and report.exit_code == 130 and report.fault is None
         for r in rs:
             res = report.robots[r.name]
-            assert not res.completed and res.stop_mode == "rest"
+            assert not res.completed and res.stop_mode == "hold"
             assert "Ctrl-C" in res.stop_reason
             assert not any(torque_states(emus[r.name]).values())
+            off = max(t for s in emus[r.name].servos.values() for t, v in s.logs.torque if v == 0)
+            assert off - sent[0] <= 0.5, f"{r.name}: torque off {off - sent[0]:.3f} s after SIGINT"
             assert_goals_safe(goal_ticks(emus[r.name], r), r, 100.0)
     assert signal.getsignal(signal.SIGINT) is before  # play put back what was there
 
@@ -185,7 +197,8 @@ def test_record_then_play_round_trips_within_a_tick():
     with emulators([robot]) as emus:
         emu = emus[robot.name]
         rate = 100.0
-        report = play_trajectory(traj, {robot.name: emu.path}, [robot], fast_options(rate))
+        # every tick runs (late ones back to back), so that a stalled machine cannot skip plan ticks
+        report = play_trajectory(traj, {robot.name: emu.path}, [robot], fast_options(rate, skip_missed=False))
         assert report.ok, report.fault
         res = report.robots[robot.name]
         goals = goal_ticks(emu, robot)
@@ -193,7 +206,7 @@ def test_record_then_play_round_trips_within_a_tick():
     want = np.array([list(jm.to_ticks(row).values()) for row in plan])
     sent = goals[1 + res.trajectory_start: 1 + res.trajectory_start + len(want)]
     assert len(sent) == len(want)
-    assert np.abs(sent - want).max() <= 1  # within one encoder tick of what was recorded
+    assert np.abs(sent - want).max() <= 1, res.telemetry  # within one encoder tick of what was recorded
 
 
 def test_a_bad_start_pose_is_refused_before_anything_moves():

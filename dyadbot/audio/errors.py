@@ -9,3 +9,7 @@ class AudioError(InputError):
 
 class TranscriptError(InputError):
     """A word-timing file (TextGrid, JSON, TSV) is missing or malformed."""
+
+
+class AudioNote(UserWarning):
+    """Something about an audio file the user should know; it is still used (e.g. cut short)."""

@@ -1,5 +1,9 @@
 """Servo buses: Dynamixel and Feetech drivers, a byte-level emulator, and the safe streamer.
 
+`play_trajectory` and the live loop run the control loops in a bus process of their own
+(`server`, fed by `client`), which locks the ports (`portlock`) and arms the servos' Bus
+Watchdog where they have one (`watchdog`); `tracking` stops a joint that does not follow.
+
 Public API:
     play_trajectory(traj, ports, robots=None, options=None) -> PlayReport
     PlayOptions, PlayReport, StreamSettings
@@ -7,7 +11,8 @@ Public API:
     scan_port(port, ...) -> list[FoundServo]
     BusEmulator, FaultPlan  (dyadbot.bus.emulator)
     load_calibration / save_calibration / Calibration
-    errors: BusError (InputError) and subclasses, BusFault, BusLost
+    errors: BusError (InputError) and subclasses (PortBusyError, ...), BusFault, BusLost,
+    BusProcessDied
 """
 
 from dyadbot.bus.calibration import Calibration, load_calibration, save_calibration
@@ -16,7 +21,9 @@ from dyadbot.bus.errors import (
     BusError,
     BusFault,
     BusLost,
+    BusProcessDied,
     CalibrationError,
+    PortBusyError,
     PortNotFoundError,
     ServoMismatchError,
     TrajectoryMismatchError,
@@ -27,8 +34,8 @@ from dyadbot.bus.scan import FoundServo, scan_port
 from dyadbot.bus.streamer import StreamSettings
 
 __all__ = [
-    "BusError", "BusFault", "BusLost", "Calibration", "CalibrationError", "FoundServo", "PlayOptions",
-    "PlayReport", "PortNotFoundError", "RobotBus", "ServoMismatchError", "StreamSettings",
+    "BusError", "BusFault", "BusLost", "BusProcessDied", "Calibration", "CalibrationError", "FoundServo",
+    "PlayOptions", "PlayReport", "PortBusyError", "PortNotFoundError", "RobotBus", "ServoMismatchError", "StreamSettings",
     "TrajectoryMismatchError", "load_calibration", "open_robot", "play_trajectory", "record_trajectory",
     "save_calibration", "scan_port",
 ]

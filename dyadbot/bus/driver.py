@@ -3,7 +3,8 @@
 The driver talks ticks and raw register values; radians live in `joints.JointMap`. Every
 SDK call goes through `_call`, which turns a failing port (OSError, SerialException) into
 `BusLost` and never leaves the SDK's port marked busy. Failed replies are counted, never
-raised: one bad packet never kills a control loop.
+raised: one bad packet never kills a control loop. `open` first takes the port's lock
+(`portlock`): a port another dyadbot process holds is refused, naming that process.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from dataclasses import asdict, dataclass
 
 import serial
 
+from dyadbot.bus import portlock
 from dyadbot.bus.errors import BusError, BusLost, PortNotFoundError
 from dyadbot.bus.port import tuned_port_class, usb_latency_timer_ms
 from dyadbot.bus.vendor import Vendor
@@ -50,6 +52,7 @@ class ServoBus:
         self.last_errors: dict[int, int] = {}  # status error byte per servo of the last sync read
         self._ok = vendor.sdk.COMM_SUCCESS
         self._timeout = vendor.sdk.COMM_RX_TIMEOUT
+        self.lock: portlock.PortLock | None = None
 
     # --- port -----------------------------------------------------------------------------
     def open(self) -> ServoBus:
@@ -61,12 +64,22 @@ class ServoBus:
         if self.port.getCFlagBaud(self.baudrate) <= 0:
             raise BusError(f"baud rate {self.baudrate} is not supported by the {self.table.family} SDK; "
                            f"use one of {', '.join(str(b) for b in sorted(self.table.baud_codes.values()))}")
+        fresh = self.lock is None  # a reopen (`close(keep_lock=True)`) still holds it
+        if fresh:
+            self.lock = portlock.PortLock.acquire(self.path)
         try:
-            self.port.setBaudRate(self.baudrate)  # opens the port at this rate (openPort() would use 1 Mbps)
-        except (OSError, serial.SerialException) as e:
-            hint = ("add your user to the 'dialout' group (then log in again)"
-                    if "ermission" in str(e) else "is another program using it?")
-            raise PortNotFoundError(f"cannot open serial port {self.path}: {e}; {hint}") from None
+            try:
+                self.port.setBaudRate(self.baudrate)  # opens the port at this rate (openPort() would use 1 Mbps)
+            except (OSError, serial.SerialException) as e:
+                hint = ("add your user to the 'dialout' group (then log in again)" if "ermission" in str(e)
+                        else "it is not a serial port; give the USB adapter's port, e.g. /dev/ttyUSB0"
+                        if "Inappropriate ioctl" in str(e) else "is another program using it?")
+                raise PortNotFoundError(f"cannot open serial port {self.path}: {e}; {hint}") from None
+            portlock.exclusive(self.port.ser.fileno(), self.path)
+        except BaseException:
+            if fresh:
+                self._release_lock()
+            raise
         latency = usb_latency_timer_ms(self.path)
         if latency is not None and latency > 1:
             self.port.timeout_ms = max(self.port.timeout_ms, 2.0 * latency + 2.0)
@@ -76,12 +89,20 @@ class ServoBus:
             )
         return self
 
-    def close(self) -> None:
+    def close(self, keep_lock: bool = False) -> None:
         try:
             if self.port.is_open:
+                portlock.not_exclusive(self.port.ser.fileno())
                 self.port.closePort()
         except (OSError, serial.SerialException, termios.error):
             pass
+        if not keep_lock:
+            self._release_lock()
+
+    def _release_lock(self) -> None:
+        if self.lock is not None:
+            self.lock.release()
+            self.lock = None
 
     def set_baudrate(self, baudrate: int) -> bool:
         """Switch the port's baud rate (for scanning); False when the SDK does not offer it."""

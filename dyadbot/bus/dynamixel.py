@@ -22,6 +22,7 @@ TABLE = ControlTable(
         "return_delay": Register(9, 1, eeprom=True),
         "torque_enable": Register(64, 1),
         "hardware_error": Register(70, 1),
+        "bus_watchdog": Register(98, 1, TWOS_COMPLEMENT),  # 20 ms units; -1: it tripped
         "acceleration_cap": Register(108, 4),  # Profile Acceleration
         "velocity_cap": Register(112, 4),  # Profile Velocity
         "goal_position": Register(116, 4, TWOS_COMPLEMENT),
@@ -37,6 +38,9 @@ TABLE = ControlTable(
     acceleration_unit=214.577 * 2 * math.pi / 3600.0,  # Profile Acceleration: 214.577 rev/min²
     velocity_cap_max=32767,
     acceleration_cap_max=32767,
+    # rad/s, no-load speed at the highest rated voltage (e-Manual); robot.toml is checked against it
+    extra={"no_load_speed": {1060: 61 * RPM, 1020: 46 * RPM, 1030: 77 * RPM, 1190: 383 * RPM,
+                             1200: 103 * RPM}},
 )
 
 # Hardware Error Status (70) bits, Dynamixel X e-Manual.
@@ -55,4 +59,5 @@ VENDOR = Vendor(
     error_bits=ERROR_BITS,
     alert_bit=0x80,
     eeprom_lock_register=None,
+    bus_watchdog="bus_watchdog",
 )

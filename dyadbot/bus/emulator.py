@@ -11,6 +11,8 @@ port's baud rate (plus each servo's Return Delay Time), with the wire shared by 
 and replies. Replies reach the host the way a USB adapter forwards them: in packets of up
 to 62 bytes, each when its last byte has arrived (the adapter's latency timer is not modelled). `FaultPlan` drops, corrupts or delays replies at random; `remove_servo`,
 `trip` and `vanish` make a servo disappear, raise an overload, or close the whole port.
+Every instruction packet that reaches a servo (its id, broadcast, or a sync packet listing
+it) feeds its Bus Watchdog (Dynamixel, address 98: see `emulated_servo`).
 """
 
 from __future__ import annotations
@@ -268,13 +270,16 @@ class BusEmulator:
         return at, packet
 
     # --- instructions --------------------------------------------------------------------------
-    def _answering(self, servo_id: int, baud: int) -> VirtualServo | None:
+    def _answering(self, servo_id: int, baud: int, now: float) -> VirtualServo | None:
+        """The servo an instruction packet reaches (None: absent or at another baud rate);
+        the packet feeds its Bus Watchdog."""
         servo = self.servos.get(servo_id)
         if servo is None or not servo.online:
             return None
         if servo.baudrate != baud:
             self.stats.ignored_baud += 1
             return None
+        servo.instruction(now)
         return servo
 
     def _status(self, servo: VirtualServo, error: int = 0, params: bytes = b"") -> tuple[VirtualServo, bytes]:
@@ -291,19 +296,19 @@ class BusEmulator:
                 addr, length, rest = p[0], p[1], p[2:]
             if ins.instruction == SYNC_READ:
                 for servo_id in rest:
-                    servo = self._answering(servo_id, baud)
+                    servo = self._answering(servo_id, baud, now)
                     if servo is not None:
                         out.append(self._status(servo, 0, servo.read(addr, length, now)))
             else:
                 step = 1 + length
                 for k in range(0, len(rest) - step + 1, step):
-                    servo = self._answering(rest[k], baud)
+                    servo = self._answering(rest[k], baud, now)
                     if servo is not None:
                         servo.write(addr, bytes(rest[k + 1: k + step]), now)
             return out
         targets = sorted(self.servos) if ins.servo_id == BROADCAST else [ins.servo_id]
         for servo_id in targets:
-            servo = self._answering(servo_id, baud)
+            servo = self._answering(servo_id, baud, now)
             if servo is None:
                 continue
             reply = self._single(servo, ins.instruction, p, now, dxl)
@@ -325,7 +330,6 @@ class BusEmulator:
             error = servo.write(addr, bytes(data), now)
             return self._status(servo, error if dxl else 0)
         if instruction == REBOOT and dxl:
-            servo.alarm = 0
-            servo.write(self.vendor.table["torque_enable"].address, b"\x00", now)
+            servo.reboot(now)
             return self._status(servo)
         return self._status(servo, 2 if dxl else 0)  # instruction error

@@ -2,8 +2,9 @@
 
 `BusError` and its subclasses are bad input (a port, a baud rate, ids, a model number, a
 calibration file): the CLI prints them as one line and exits with code 2, and nothing has
-moved. `BusFault` is a fault found while running (a servo that stops answering, a port that
-vanishes, an overload); the streamer has already stopped the robots safely when it is raised.
+moved (`PortBusyError`: another dyadbot process holds the port). `BusFault` is a fault found
+while running (a servo that stops answering, a port that vanishes, an overload, the bus
+process killed); the robots have already been stopped safely when it is raised.
 """
 
 from __future__ import annotations
@@ -31,9 +32,17 @@ class TrajectoryMismatchError(BusError):
     """A trajectory does not fit the robots or ports it is played on."""
 
 
+class PortBusyError(BusError):
+    """Another dyadbot process holds the port (its lock names it)."""
+
+
 class BusFault(DyadbotError):
     """A fault while streaming; the robots were stopped safely before this is raised."""
 
 
 class BusLost(BusFault):
     """The serial port failed (unplugged adapter, closed pseudo-terminal)."""
+
+
+class BusProcessDied(BusFault):
+    """The bus process ended without its report (its owner then turned torque off)."""

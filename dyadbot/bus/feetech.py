@@ -45,6 +45,7 @@ TABLE = ControlTable(
     acceleration_unit=100 * STEP,
     velocity_cap_max=32767,
     acceleration_cap_max=254,
+    extra={"no_load_speed": {777: (math.pi / 3) / 0.222}},  # rad/s: 0.222 s per 60° (data sheet)
 )
 
 # Status error byte / Status register (65) bits.

@@ -1,49 +1,118 @@
-"""Robots driven from live goal feeds: the same safe start, limiter and stops as `play`.
+"""Robots driven from live goal feeds, through the bus process: the same safe start, limiter
+and stops as `play`.
 
-`LiveBuses` does `play_trajectory`'s work in steps, because live motion is not known in
-advance: `open()` opens and verifies every bus and reads every start pose (bad input raises
-before anything moves); `start(feeds)` arms the servos (goal = present, torque on) and runs
-one `RobotStreamer` thread per bus on one deadline clock, each fed by its `GoalFeed` (which
-begins with the minimum-jerk move from the read positions to the idle pose). Every exit —
-the feed's end, a stop request, a fault (which stops the other robot too, unless told
-otherwise), a lost bus, an exception — ends in a soft stop and torque off, in the streamer.
+`LiveBuses` is the live loop's handle on the bus process (`dyadbot.bus.client`): `open()`
+locks, opens and verifies every bus there and reads every start pose (bad input raises
+before anything moves); `start(feeds)` arms the servos and runs one `RobotStreamer` thread
+per bus there, each on a `GoalFeed` that begins with the minimum-jerk move from the read
+positions to the idle pose. The model compute stays in this process, so it never competes
+with the control threads for a GIL. `RemoteFeed` is the producer's side of such a feed:
+`put`, `set_origin` and `close` travel to the bus process; its stats, events and answers
+come back. Every exit — the feed's end, a stop request, a fault (which stops the other
+robot too, unless told otherwise), a lost bus, an exception, this process dying — ends in a
+soft stop and torque off, in the bus process.
 """
 
 from __future__ import annotations
 
-import contextlib
-import sys
-import threading
-import time
-from collections.abc import Mapping
+import dataclasses
+from collections import OrderedDict
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from dyadbot.bus.clock import DeadlineClock
-from dyadbot.bus.connect import AUTO, RobotBus, open_robot
+from dyadbot.bus.client import BusClient
 from dyadbot.bus.errors import BusError
-from dyadbot.bus.feed import GoalFeed
+from dyadbot.bus.feed import FeedEvent
 from dyadbot.bus.play import PlayOptions
-from dyadbot.bus.stop import HOLD, StopControl
-from dyadbot.bus.streamer import RobotResult, RobotStreamer
+from dyadbot.bus.session import FeedPlan, SessionSpec
+from dyadbot.bus.stop import HOLD
+from dyadbot.bus.streamer import RobotResult
 from dyadbot.robot import RobotDescription
+
+TAGS_KEPT = 2000  # answer tags waiting for their goal to be sent
+
+
+@dataclasses.dataclass
+class FeedStatsView:
+    """A feed's figures as the bus process last reported them (`GoalFeed.stats.as_dict()`)."""
+
+    values: dict
+
+    def as_dict(self) -> dict:
+        return dict(self.values)
+
+
+class RemoteFeed:
+    """The producer's side of a `GoalFeed` that runs in the bus process."""
+
+    def __init__(self, idle: Callable[[float], np.ndarray], *, capacity: int = 1000, blend_s: float = 0.4,
+                 announce_s: float = 0.1, on_event: Callable[[FeedEvent], None] | None = None,
+                 on_answer: Callable[[object, float], None] | None = None):
+        self.plan = FeedPlan(idle, int(capacity), float(blend_s), float(announce_s))
+        self.on_event, self.on_answer = on_event, on_answer
+        self.events: list[FeedEvent] = []
+        self.stats = FeedStatsView({})
+        self.depth, self.starving = 0, False
+        self._client: BusClient | None = None
+        self._name = ""
+        self._tags: OrderedDict[int, object] = OrderedDict()
+        self._next_tag = 0
+
+    def attach(self, client: BusClient, name: str) -> None:
+        self._client, self._name = client, name
+
+    # --- the producer's side (as GoalFeed) ---------------------------------------------------
+    def put(self, first: int, positions: np.ndarray, tag: object = None) -> None:
+        tag_id = None
+        if tag is not None:
+            tag_id = self._next_tag
+            self._next_tag += 1
+            self._tags[tag_id] = tag
+            while len(self._tags) > TAGS_KEPT:
+                self._tags.popitem(last=False)
+        self._client.send(("put", self._name, int(first), np.array(positions, dtype=float), tag_id))
+
+    def set_origin(self, t: float, slew: float | None = None) -> None:
+        self._client.send(("origin", self._name, float(t), slew))
+
+    def close(self) -> None:
+        if self._client is not None:
+            self._client.send(("close_feed", self._name))
+
+    # --- what the bus process reports --------------------------------------------------------
+    def _status(self, status: dict) -> None:
+        if "feed" in status:
+            self.stats = FeedStatsView(status["feed"])
+            self.depth, self.starving = status["depth"], status["starving"]
+
+    def _event(self, ev: FeedEvent) -> None:
+        self.events.append(ev)
+        if self.on_event is not None:
+            self.on_event(ev)
+
+    def _answered(self, tag_id: int, at: float) -> None:
+        tag = self._tags.pop(tag_id, None)
+        if tag is not None and self.on_answer is not None:
+            self.on_answer(tag, at)
 
 
 class LiveBuses:
     def __init__(self, robots: list[RobotDescription], ports: Mapping[str, str],
-                 options: PlayOptions | None = None, control: StopControl | None = None):
+                 options: PlayOptions | None = None):
         self.opts = options or PlayOptions()
         if not ports:
             raise BusError("no port given; name one per robot, e.g. --port desk-dxl=/dev/ttyUSB0")
         self.robots = [r for r in robots if r.name in ports]
         self.ports = dict(ports)
-        self.control = control or StopControl(self.opts.stop_others_on_fault)
-        self.opened: list[RobotBus] = []
-        self.streamers: list[RobotStreamer] = []
+        o = self.opts
+        spec = SessionSpec(self.robots, self.ports, {r.name: o.settings for r in self.robots},
+                           o.stop_others_on_fault, o.calibration, o.timeout_ms, o.retries)
+        self.feeds: dict[str, RemoteFeed] = {}
+        self.client = BusClient(spec, on_events=self._events, on_answers=self._answers, on_status=self._status)
+        self.control = self.client.control
         self.starts: dict[str, np.ndarray] = {}
-        self.threads: list[threading.Thread] = []
         self.t0: float | None = None
-        self._switch: float | None = None
 
     @property
     def dt(self) -> float:
@@ -51,78 +120,72 @@ class LiveBuses:
 
     def open(self) -> dict[str, np.ndarray]:
         """Open and verify every bus, read every start pose (inside the limits?), check alarms."""
-        o = self.opts
         try:
-            for robot in self.robots:
-                cal = o.calibration if o.calibration == AUTO else o.calibration.get(robot.name, AUTO)  # type: ignore[union-attr]
-                self.opened.append(open_robot(robot, self.ports[robot.name], calibration=cal,
-                                              timeout_ms=o.timeout_ms, retries=o.retries))
-            self.streamers = [RobotStreamer(rb, o.settings, self.control) for rb in self.opened]
-            for st in self.streamers:
-                self.starts[st.name] = st.limiter_clamp(st.read_start_pose())
-            for st in self.streamers:
-                st.check_alarms()
+            self.starts = self.client.open()
         except BaseException:
             self.close()
             raise
         return dict(self.starts)
 
-    def startup_s(self, targets: Mapping[str, np.ndarray]) -> float:
-        """One startup duration for every robot (from its start pose to `targets[name]`)."""
-        return max(st.startup_duration(self.starts[st.name], targets[st.name]) for st in self.streamers)
-
-    def start(self, feeds: Mapping[str, GoalFeed]) -> float:
+    def start(self, feeds: Mapping[str, RemoteFeed], status_every_s: float = 0.25) -> float:
         """Arm every servo and start the control threads; returns the clock's start time."""
-        armed: list[RobotStreamer] = []
+        for name, feed in feeds.items():
+            feed.attach(self.client, name)
+        self.feeds = dict(feeds)
         try:
-            for st in self.streamers:
-                armed.append(st)
-                st.arm()
-            if callable(self.opts.on_armed):
-                self.opts.on_armed(self.streamers)
-        except BaseException:  # nothing has moved yet: torque off what was armed, re-raise
-            for st in armed:
-                with contextlib.suppress(Exception):
-                    st.torque_off()
+            self.t0, _ = self.client.start({n: f.plan for n, f in feeds.items()}, status_every_s=status_every_s)
+        except BaseException:
             self.close()
             raise
-        self.t0 = time.monotonic() + 0.02
-        skip = 2.0 if self.opts.settings.skip_missed else None
-        self._switch = sys.getswitchinterval()
-        sys.setswitchinterval(min(self._switch, 0.0002))  # hand the GIL over quickly
-        for st in self.streamers:
-            feed = feeds[st.name]
-            feed.bind_clock(self.t0)
-            th = threading.Thread(target=st.run, args=(DeadlineClock(self.t0, st.settings.dt, skip),
-                                                       feed, self.starts[st.name]),
-                                  name=f"stream {st.name}", daemon=True)
-            self.threads.append(th)
-        for th in self.threads:
-            th.start()
         return self.t0
 
     def alive(self) -> bool:
-        return any(th.is_alive() for th in self.threads)
+        return self.t0 is not None and not self.client.done.is_set()
 
     def join(self, timeout: float) -> None:
-        alive = [th for th in self.threads if th.is_alive()]
-        if alive:
-            alive[0].join(timeout)
+        self.client.wait(timeout)
 
     def hold_and_wait(self, reason: str, timeout: float = 5.0) -> None:
         self.control.request(HOLD, reason)
-        for th in self.threads:
-            th.join(timeout)
+        self.client.wait(timeout)
+
+    def positions(self) -> dict[str, np.ndarray]:
+        """The latest commanded position of every robot (for the viewer)."""
+        status = self.client.status or {}
+        return {n: np.array(v["q"]) for n, v in status.items()}
+
+    def recent(self) -> dict[str, dict]:
+        """Per robot: rate, jitter, ... over the last second, as last reported."""
+        status = self.client.status or {}
+        return {n: v["recent"] for n, v in status.items()}
 
     @property
     def results(self) -> dict[str, RobotResult]:
-        return {st.name: st.result for st in self.streamers}
+        return dict(self.client.results)
+
+    @property
+    def final_feeds(self) -> dict[str, dict]:
+        return dict(self.client.feeds)
+
+    @property
+    def warnings(self) -> list[str]:
+        return list(self.client.warnings)
 
     def close(self) -> None:
-        if self._switch is not None:
-            sys.setswitchinterval(self._switch)
-            self._switch = None
-        for rb in self.opened:
-            with contextlib.suppress(Exception):
-                rb.close()
-        self.opened = []
+        self.client.close()
+
+    # --- callbacks from the bus process (its reader thread) --------------------------------
+    def _events(self, batch) -> None:
+        for name, ev in batch:
+            if name in self.feeds:
+                self.feeds[name]._event(ev)
+
+    def _status(self, per_robot: dict) -> None:
+        for name, feed in self.feeds.items():
+            if name in per_robot:
+                feed._status(per_robot[name])
+
+    def _answers(self, batch) -> None:
+        for name, tag, at in batch:
+            if name in self.feeds:
+                self.feeds[name]._answered(tag, at)

@@ -1,10 +1,14 @@
 """`play_trajectory`: stream a Trajectory to one or more robots, safely, on a shared clock.
 
-Order of work, so that bad input never moves anything: match the trajectory to the robots →
-open and verify every bus → read every start pose (inside limits?) → only then arm (torque
-on) and start one control thread per bus on one deadline clock. The startup move takes the
-same time on every robot, so the trajectory starts together. SIGINT eases to rest (a second
-one brakes and holds), SIGTERM brakes and holds; either way torque goes off.
+The control loops run in a bus process of their own (`dyadbot.bus.server`), which owns and
+locks the ports; this process feeds and supervises it (`dyadbot.bus.client`). Order of work,
+so that bad input never moves anything: match the trajectory to the robots → open the
+telemetry file → (bus process) lock, open and verify every bus → read every start pose
+(inside limits?) → only then arm (torque on, Bus Watchdog on) and start one control thread
+per bus on one deadline clock. The startup move takes the same time on every robot, so the
+trajectory starts together. SIGINT and SIGTERM brake and hold, then torque goes off (within
+0.5 s); if this process dies, the bus process does the same; if the bus process dies, this
+one turns torque off itself.
 """
 
 from __future__ import annotations
@@ -13,19 +17,17 @@ import contextlib
 import signal
 import sys
 import threading
-import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-import numpy as np
-
-from dyadbot.bus.clock import DeadlineClock
-from dyadbot.bus.connect import AUTO, RobotBus, open_robot
+from dyadbot.bus.client import BusClient
+from dyadbot.bus.connect import AUTO
 from dyadbot.bus.errors import BusError
 from dyadbot.bus.sampling import ticks_from_track, track_positions
+from dyadbot.bus.session import SessionSpec, TrajectoryPlan
 from dyadbot.bus.stop import HOLD, REST, StopControl
-from dyadbot.bus.streamer import Plan, RobotResult, RobotStreamer, StreamSettings
+from dyadbot.bus.streamer import RobotResult, StreamSettings
 from dyadbot.bus.telemetry import TelemetryWriter, status_line
 from dyadbot.robot import RobotDescription, load_robot
 from dyadbot.trajectory import Trajectory
@@ -46,7 +48,7 @@ class PlayOptions:
     calibration: str | Mapping[str, object] = AUTO  # "auto", or robot name → Calibration / None
     timeout_ms: float | None = None  # override robot.toml [bus] timeout_ms
     retries: int | None = None  # override robot.toml [bus] retries
-    on_armed: object = None  # callable(streamers) once torque is on (tests inject faults here)
+    on_armed: object = None  # callable(robot names) once torque is on (tests inject faults here)
 
 
 @dataclass
@@ -104,8 +106,9 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
     """Stream `traj` to the robots named in `ports` (robot name → serial port path).
 
     Raises an InputError subclass (BusError, TrajectoryMismatchError, CalibrationError,
-    RobotDescriptionError) before anything moves when the input is wrong. Faults while
-    running are reported in the returned PlayReport after the robots have been stopped."""
+    RobotDescriptionError, PortBusyError) before anything moves when the input is wrong.
+    Faults while running are reported in the returned PlayReport after the robots have been
+    stopped."""
     opts = options or PlayOptions()
     if not ports:
         raise BusError("no port given; name one per robot, e.g. --port desk-dxl=/dev/ttyUSB0")
@@ -113,120 +116,96 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
     settings = {name: _settings_for(opts, name) for name in descriptions}
     targets = {name: ticks_from_track(traj.times, track_positions(traj, r), settings[name].dt)
                for name, r in descriptions.items()}
-
-    control = StopControl(opts.stop_others_on_fault)
-    opened: list[RobotBus] = []
+    writer = TelemetryWriter(opts.telemetry_path) if opts.telemetry_path else None  # before anything moves
+    spec = SessionSpec(list(descriptions.values()), dict(ports), settings, opts.stop_others_on_fault,
+                       opts.calibration, opts.timeout_ms, opts.retries)
+    client = None
     try:
-        for name, robot in descriptions.items():
-            cal = opts.calibration if opts.calibration == AUTO else opts.calibration.get(name, AUTO)  # type: ignore[union-attr]
-            opened.append(open_robot(robot, ports[name], calibration=cal, timeout_ms=opts.timeout_ms,
-                                     retries=opts.retries))
-        streamers = [RobotStreamer(rb, settings[rb.robot.name], control) for rb in opened]
-        starts = {st.name: st.read_start_pose() for st in streamers}
-        for st in streamers:
-            st.check_alarms()
-    except BaseException:
-        for rb in opened:
-            rb.close()
-        raise
-
-    startup = max(st.startup_duration(starts[st.name], targets[st.name][0]) for st in streamers)
-    plans = {st.name: Plan.build(st.limiter_clamp(starts[st.name]), startup, targets[st.name],
-                                 st.settings.dt) for st in streamers}
-    warnings = [w for rb in opened for w in rb.bus.warnings]
-    with _signals(control, opts.handle_signals):
-        armed: list[RobotStreamer] = []
-        try:
-            for st in streamers:
-                armed.append(st)
-                st.arm()
+        client = BusClient(spec)
+        with _signals(client.control, opts.handle_signals):
+            client.open()
+            if client.control.interrupted:  # Ctrl-C while the buses were verified: nothing moves
+                return PlayReport({}, interrupted=True, stop_reason=client.control.reason,
+                                  warnings=client.warnings)
+            show_status = sys.stderr.isatty() if opts.status is None else opts.status
+            t0, total = client.start({n: TrajectoryPlan(t) for n, t in targets.items()},
+                                     status_every_s=0.1 if show_status else None,
+                                     telemetry_every_s=opts.telemetry_every_s if writer else None)
             if callable(opts.on_armed):
-                opts.on_armed(streamers)
-        except BaseException:  # nothing has moved yet: torque off what was armed, close, re-raise
-            for st in armed:
-                with contextlib.suppress(Exception):
-                    st.torque_off()
-            for rb in opened:
-                rb.close()
-            raise
-        try:
-            _run_threads(streamers, plans, starts, control, opts)
-        finally:
-            for rb in opened:
-                rb.close()
-    warnings += sorted({w for st in streamers for w in st.result.warnings})
-    report = PlayReport({st.name: st.result for st in streamers}, interrupted=control.interrupted,
-                        stop_reason=control.reason, fault=control.first_fault, warnings=warnings)
-    errors = [st.result.error for st in streamers if st.result.error is not None]
+                opts.on_armed(list(descriptions))
+            _supervise(client, opts, writer, t0, total or 0.0, show_status)
+    finally:
+        if client is not None:
+            client.close()
+        if writer and (client is None or not client.armed):
+            writer.discard()  # nothing moved: no output
+        elif writer:
+            _write_summaries(writer, client)
+            writer.close()
+    control = client.control
+    report = PlayReport(dict(client.results), interrupted=control.interrupted, stop_reason=control.reason,
+                        fault=control.first_fault, warnings=client.warnings)
+    errors = [r.error for r in client.results.values() if r.error is not None]
     if errors:
         raise errors[0]
     return report
 
 
-def _run_threads(streamers: list[RobotStreamer], plans: dict[str, Plan], starts: dict[str, np.ndarray],
-                 control: StopControl, opts: PlayOptions) -> None:
-    t0 = time.monotonic() + 0.02  # one start time for every bus
-    clocks = {st.name: DeadlineClock(t0, st.settings.dt, 2.0 if st.settings.skip_missed else None)
-              for st in streamers}
-    threads = [threading.Thread(target=st.run, args=(clocks[st.name], plans[st.name],
-                                                     st.limiter_clamp(starts[st.name])),
-                                name=f"stream {st.name}", daemon=True) for st in streamers]
-    show_status = sys.stderr.isatty() if opts.status is None else opts.status
-    writer = TelemetryWriter(opts.telemetry_path) if opts.telemetry_path else None
-    total = max(len(plans[st.name].positions) * st.settings.dt for st in streamers)
-    old_interval = sys.getswitchinterval()
-    sys.setswitchinterval(min(old_interval, 0.0002))  # hand the GIL over quickly between the buses
-    for th in threads:
-        th.start()
-    next_report = time.monotonic() + opts.telemetry_every_s
-    first_tick = {st.name: 0 for st in streamers}
+def _supervise(client: BusClient, opts: PlayOptions, writer: TelemetryWriter | None, t0: float,
+               total: float, show_status: bool) -> None:
+    """Until the run is over: stop requests, the status line, telemetry lines."""
+    control = client.control
     try:
-        while any(th.is_alive() for th in threads):
-            next(th for th in threads if th.is_alive()).join(timeout=0.1)
+        while not client.wait(0.05 if show_status or writer else 0.1):
             if opts.stop_event is not None and opts.stop_event.is_set():
                 control.request(REST, "stop requested")
-            now = time.monotonic()
-            if show_status:
-                parts = {st.name: st.stats.window(max(0, len(st.stats.starts) - 200)) for st in streamers}
-                print("\r" + status_line(parts, max(0.0, now - t0), total)[:200], end="",
-                      file=sys.stderr, flush=True)
-            if writer and now >= next_report:
-                next_report = now + opts.telemetry_every_s
-                for st in streamers:
-                    w = st.stats.window(first_tick[st.name])
-                    first_tick[st.name] = len(st.stats.starts)
-                    writer.write({"type": "telemetry", "robot": st.name, "t": round(now - t0, 3),
-                                  **w, **st.bus.counters.as_dict()})
+            if show_status and client.status:
+                parts = {n: v["recent"] for n, v in client.status.items()}
+                print("\r" + status_line(parts, client.status_t, total)[:200], end="", file=sys.stderr, flush=True)
+            if writer:
+                _write_telemetry(writer, client)
     except BaseException:
-        control.request(HOLD, "interrupted")
         control.interrupted = True
-        for th in threads:
-            th.join(timeout=5.0)
+        control.request(HOLD, "interrupted")
+        client.wait(5.0)
         raise
     finally:
-        sys.setswitchinterval(old_interval)
         if show_status:
             print(file=sys.stderr)
-        if writer:
-            for st in streamers:
-                r = st.result
-                writer.write({"type": "summary", "robot": st.name, "completed": r.completed,
-                              "fault": r.fault, "stop_mode": r.stop_mode, "stop_reason": r.stop_reason,
-                              "torque_off": r.torque_off, "unanswered": r.unanswered,
-                              **st.stats.window(), **st.bus.counters.as_dict()})
-            writer.close()
+
+
+def _write_telemetry(writer: TelemetryWriter, client: BusClient) -> None:
+    """Telemetry lines as they come; a file that stops taking them stops the robots (hold)."""
+    while not client.telemetry.empty():
+        t, per_robot = client.telemetry.get()
+        for name, w in per_robot.items():
+            failed = writer.try_write({"type": "telemetry", "robot": name, "t": round(t, 3), **w})
+            if failed:
+                client.control.faults.setdefault("telemetry", failed)
+                client.control.request(HOLD, failed)
+
+
+def _write_summaries(writer: TelemetryWriter, client: BusClient | None) -> None:
+    if client is None:
+        return
+    _write_telemetry(writer, client)
+    for name, r in client.results.items():
+        writer.try_write({"type": "summary", "robot": name, "completed": r.completed,
+                          "fault": r.fault, "stop_mode": r.stop_mode, "stop_reason": r.stop_reason,
+                          "torque_off": r.torque_off, "unanswered": r.unanswered, **r.telemetry, **r.bus})
 
 
 @contextlib.contextmanager
 def _signals(control: StopControl, enabled: bool):
-    """SIGINT → ease to rest (twice → hold); SIGTERM → hold. Restored afterwards."""
+    """SIGINT and SIGTERM → hold (brake to a standstill), then torque off: safe within 0.5 s,
+    with no second Ctrl-C. Restored afterwards."""
     if not enabled or threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def on_int(signum, frame):
         control.interrupted = True
-        control.request(HOLD if control.mode == REST else REST, "interrupted (Ctrl-C)")
+        control.request(HOLD, "interrupted (Ctrl-C)")
 
     def on_term(signum, frame):
         control.interrupted = True

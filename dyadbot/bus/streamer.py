@@ -1,12 +1,14 @@
 """`RobotStreamer`: the control loop of one robot on one bus.
 
 Lifecycle: `read_start_pose` (two agreeing reads, inside the limits) → `arm` (servo-side
-caps, goal = present, torque on) → `run(clock, plan)`: every tick take the planned target (a whole `Plan`, or a
+caps, goal = present, torque on, then the servos' own Bus Watchdog where they have one) →
+`run(clock, plan)`: every tick take the planned target (a whole `Plan`, or a
 `dyadbot.bus.feed.GoalFeed` filled while it runs),
 pass it through the `Limiter`, sync-write the goals, sync-read the present positions (with
-retries while the tick has time), check one servo's health, and watch for persistent
-faults. Every way out of `run` — the plan's end, a stop request, a fault, a lost port, an
-exception — goes through a soft stop (ease to rest, or brake and hold) and torque off.
+retries while the tick has time), check one servo's health, check that every joint follows
+its command (`tracking.TrackingWatchdog`), and watch for persistent faults. Every way out of
+`run` — the plan's end, a stop request, a fault, a lost port, an exception — goes through a
+soft stop (ease to rest, or brake and hold) and torque off (and the Bus Watchdog cleared).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dyadbot.bus import watchdog
 from dyadbot.bus.clock import DeadlineClock
 from dyadbot.bus.connect import RobotBus
 from dyadbot.bus.errors import BusError, BusFault, BusLost
@@ -26,6 +29,9 @@ from dyadbot.bus.stop import HOLD, REST, StopControl
 from dyadbot.bus.telemetry import TickStats
 from dyadbot.bus.ticklink import TickLink
 from dyadbot.bus.timerslack import request_realtime, tighten_timer_slack
+from dyadbot.bus.tracking import TrackingWatchdog, tracking_limits
+
+FAULT_MIN_READS = 3  # a persistent read fault also needs this many failed ticks in a row
 
 
 @dataclass(frozen=True)
@@ -43,6 +49,9 @@ class StreamSettings:
     sdk_tick: bool = False  # per-tick goal write and position read through the SDKs' group classes (slower)
     skip_missed: bool = True  # a loop that falls behind skips ticks; False runs every tick, late
     realtime: bool = False  # ask for SCHED_FIFO for the control threads (root / CAP_SYS_NICE)
+    bus_watchdog_s: float = 0.5  # servo-side Bus Watchdog while streaming (Dynamixel; 0 = off)
+    tracking: bool = True  # stop when a joint stays far from its command (`tracking`)
+    tracking_persist_s: float = 0.2  # ... for this long
 
     @property
     def dt(self) -> float:
@@ -125,6 +134,9 @@ class RobotStreamer:
         # the per-tick transactions, without the SDKs' per-byte Python (`ticklink`)
         self.link = None if settings.sdk_tick else TickLink(self.bus, self.ids)
         self._tick_conv = [(float(z), float(d), self.jm.scale) for z, d in zip(self.jm.zero, self.jm.direction, strict=True)]
+        self.tracking = (TrackingWatchdog(tracking_limits(rb.robot, self.jm.vmax, settings.dt),
+                                          settings.tracking_persist_s) if settings.tracking else None)
+        self._off_track: tuple[int, float] | None = None  # (joint, error) the tracking watchdog flagged
 
     # --- before the run ------------------------------------------------------------------------
     def read_start_pose(self) -> np.ndarray:
@@ -160,17 +172,30 @@ class RobotStreamer:
 
     def arm(self) -> None:
         """Servo-side caps as a backstop, goal = present (acknowledged, so nothing can snap to
-        an old goal), then torque on, read back on every servo."""
+        an old goal), then torque on, read back on every servo, then the Bus Watchdog."""
         s, t, bus = self.settings, self.bus.table, self.bus
+        stale = watchdog.clear_tripped(bus, self.ids)  # a goal write would be refused
+        if stale:
+            self.result.warnings.append(
+                f"{self.jm.labels(stale)} of {self.name}: the Bus Watchdog had stopped them (an earlier "
+                "run ended without its stop); cleared, torque went off and on again")
         bus.sync_write("velocity_cap", {i: t.velocity_raw(v * s.servo_cap_margin)
                                         for i, v in zip(self.ids, self.jm.vmax, strict=True)})
         bus.sync_write("acceleration_cap", {
             i: 0 if a * s.servo_cap_margin > t.acceleration_cap_max * t.acceleration_unit
             else t.acceleration_raw(a * s.servo_cap_margin) for i, a in zip(self.ids, self.jm.amax, strict=True)})
-        failed = [i for i in self.ids if not bus.write(i, "goal_position", self.present_ticks[i], attempts=3)[0]]
-        if failed:
-            raise BusFault(f"{self.jm.labels(failed)} of {self.name} did not acknowledge the start goal; "
+        replies = {i: bus.write(i, "goal_position", self.present_ticks[i], attempts=3) for i in self.ids}
+        silent = [i for i, (ok, _) in replies.items() if not ok]
+        if silent:
+            raise BusFault(f"{self.jm.labels(silent)} of {self.name} did not acknowledge the start goal; "
                            "torque was not turned on — check those servos' cables")
+        refusals = {i: e & 0x7F for i, (_, e) in replies.items() if e & 0x7F}
+        if refusals:
+            raise BusFault(f"{self.jm.labels(refusals)} of {self.name} refused the start goal (error number "
+                           f"{', '.join(str(e) for e in sorted(set(refusals.values())))} in the reply; a data "
+                           "range error (4) means the servo's own position limits exclude its present position, "
+                           "or its Bus Watchdog stopped it); torque was not turned on — check those servos' "
+                           "limits with the vendor's tool, or power-cycle them")
         for i in self.ids:
             bus.write(i, "torque_enable", 1, attempts=3)
         refused = [i for i in self.ids if bus.read(i, "torque_enable", attempts=3)[0] != 1]
@@ -178,11 +203,15 @@ class RobotStreamer:
             self.torque_off()
             raise BusFault(f"{self.jm.labels(refused)} of {self.name} did not turn torque on; torque is off "
                            "again — check those servos' power, cables and alarms")
+        unarmed = watchdog.arm(bus, self.ids, s.bus_watchdog_s)
+        if unarmed:
+            self.torque_off()
+            raise BusFault(f"{self.jm.labels(unarmed)} of {self.name} did not take the Bus Watchdog setting "
+                           "(address 98, firmware v38 or newer); torque is off again — update their firmware "
+                           "with Dynamixel Wizard")
 
     def startup_duration(self, q_start: np.ndarray, first: np.ndarray) -> float:
-        s = self.settings
-        return min_jerk_duration(self.limiter_clamp(q_start), self.limiter_clamp(first),
-                                 self.jm.vmax, self.jm.amax, s.move_fraction, s.min_move_s)
+        return startup_duration(self.jm, self.settings, q_start, first)
 
     def limiter_clamp(self, q) -> np.ndarray:
         return np.clip(np.asarray(q, dtype=float), self.jm.lower, self.jm.upper)
@@ -218,6 +247,7 @@ class RobotStreamer:
         stop_k0 = 0
         settle_until = None
         last_ok = time.monotonic()
+        failed_in_a_row = 0
         faulted = False
         health_k = 0
         ahead = None  # (tick, limiter state before it, command, goals): the next tick's, early
@@ -289,10 +319,17 @@ class RobotStreamer:
 
             if not faulted:
                 if self._read_present(clock, k, step_ahead, sent_at):
-                    last_ok = time.monotonic()
-                elif time.monotonic() - last_ok > s.fault_after_s:
-                    faulted = True
-                    self._fault(self._diagnose())
+                    last_ok, failed_in_a_row = time.monotonic(), 0
+                    if self._off_track is not None:
+                        faulted = True
+                        self._fault(self._tracking_fault(*self._off_track))
+                else:
+                    failed_in_a_row += 1
+                    # persistent: for fault_after_s and on several ticks (a host that stalled
+                    # this process, then one unlucky read, is not a bus fault)
+                    if failed_in_a_row >= FAULT_MIN_READS and time.monotonic() - last_ok > s.fault_after_s:
+                        faulted = True
+                        self._fault(self._diagnose())
                 # alarms ride on every reply's error byte; a flagged servo is confirmed by a
                 # direct read (which also names the alarm); `health_every` adds round-robin reads
                 suspects = self._flagged[:1]
@@ -366,9 +403,13 @@ class RobotStreamer:
                 if any(errors.values()):
                     self._flagged = [i for i, e in errors.items() if bus.vendor.describe_alarm(e, None)]
                 if self._last_cmd is not None:
-                    self.stats.errors.append(max(
-                        abs(d * (r[i] - z) / sc - c)
-                        for i, (z, d, sc), c in zip(ids, self._tick_conv, self._last_cmd.tolist(), strict=True)))
+                    errors = [abs(d * (r[i] - z) / sc - c)
+                              for i, (z, d, sc), c in zip(ids, self._tick_conv, self._last_cmd.tolist(), strict=True)]
+                    self.stats.errors.append(max(errors))
+                    if self.tracking is not None and self._off_track is None:
+                        j = self.tracking.check(errors, time.monotonic())
+                        if j is not None:
+                            self._off_track = (j, errors[j])
                 return True
             attempt += 1
             # retry when a good read would still end before the next tick is due
@@ -390,6 +431,21 @@ class RobotStreamer:
         return (f"{self.jm.joint_label(servo_id)} of {self.name} reports {alarm}; the robots were "
                 "stopped — remove the cause (a jam, a heavy load, low supply voltage), then power-cycle the servo")
 
+    def _tracking_fault(self, j: int, error: float) -> str:
+        """The tracking watchdog's verdict on joint `j`, with the likely cause read from it."""
+        sid = self.ids[j]
+        torque, _ = self.bus.read(sid, "torque_enable", attempts=2)
+        if watchdog.read(self.bus, sid) == watchdog.TRIPPED:
+            cause = (f"its Bus Watchdog stopped it: no instruction reached it for "
+                     f"{self.settings.bus_watchdog_s:g} s (this machine starved the control loop?)")
+        elif torque == 0:
+            cause = "its torque is off (turned off by another program on the bus, or its power dipped)"
+        else:
+            cause = "it is held, blocked or overloaded, or another program is moving it"
+        return (f"{self.name} joint {self.jm.names[j]!r} (servo {sid}) stayed {error:.2f} rad from its "
+                f"commanded position for {self.tracking.persist_s:g} s (limit {self.tracking.limits[j]:.2f} "
+                f"rad): {cause}; the robots were stopped")
+
     def _diagnose(self) -> str:
         """Which servos stopped answering (after reads failed for fault_after_s)."""
         missing = [i for i in self.ids if self.bus.ping(i, attempts=2) is None]
@@ -406,6 +462,8 @@ class RobotStreamer:
 
     # --- stopping -----------------------------------------------------------------------------------
     def _fault(self, message: str) -> None:
+        if not self.control.stop_others_on_fault:  # --no-stop-other: only this robot stopped
+            message = message.replace("the robots were stopped", f"{self.name} was stopped (the other robot goes on)")
         if self.result.fault is None:
             self.result.fault = message
             self.result.fault_time = time.monotonic()
@@ -445,7 +503,7 @@ class RobotStreamer:
         """A vanished port may come back (USB glitch): try for a moment to turn torque off."""
         deadline = time.monotonic() + 0.3
         while time.monotonic() < deadline:
-            self.bus.close()
+            self.bus.close(keep_lock=True)
             try:
                 self.bus.open()
                 self._lost = False
@@ -463,7 +521,15 @@ class RobotStreamer:
         res.torque_off, res.unanswered = [], []
         for i in self.ids:
             value, _ = bus.read(i, "torque_enable", attempts=2)
-            if value is not None and value != 0:
+            if value != 0:  # still on, or no answer: once more, acknowledged (an ack confirms it)
                 ok, _ = bus.write(i, "torque_enable", 0, attempts=3)
                 value = 0 if ok else None
             (res.torque_off if value == 0 else res.unanswered).append(i)
+        watchdog.clear(bus, self.ids)  # torque is off: it is idle; 0 leaves the servos as found
+
+
+def startup_duration(jm, settings: StreamSettings, q_start, first) -> float:
+    """Length of the minimum-jerk move from `q_start` to `first` (both clamped into the limits)."""
+    q0 = np.clip(np.asarray(q_start, dtype=float), jm.lower, jm.upper)
+    q1 = np.clip(np.asarray(first, dtype=float), jm.lower, jm.upper)
+    return min_jerk_duration(q0, q1, jm.vmax, jm.amax, settings.move_fraction, settings.min_move_s)

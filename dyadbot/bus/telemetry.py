@@ -3,7 +3,9 @@ error between the commanded and the present position; JSON lines and a one-line 
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 from array import array
 from dataclasses import dataclass, field
 
@@ -32,7 +34,9 @@ class TickStats:
         periods = np.diff(starts)
         jitter = np.abs(periods - self.dt) * 1e3
         span = starts[-1] - starts[0] if len(starts) > 1 else 0.0
-        errors = np.array(self.errors[:], dtype=np.float64)
+        # errors come one per good read: over a window, the reads of its last ticks
+        first_err = 0 if first == 0 else max(0, len(self.errors) - (len(self.starts) - first))
+        errors = np.array(self.errors[first_err:], dtype=np.float64)
         late = np.array(self.lateness[first:], dtype=np.float64) * 1e3
         return {
             "ticks": int(len(starts)),
@@ -61,14 +65,43 @@ def status_line(parts: dict[str, dict], elapsed: float, total: float) -> str:
 
 
 class TelemetryWriter:
-    """JSON lines, one object per line; opened only once streaming starts."""
+    """JSON lines, one object per line. Opened before any servo is armed, so that a path
+    that cannot be written is bad input (nothing moved), never a failure under torque."""
 
     def __init__(self, path):
-        self.file = open(path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
+        self.path, self.failed = path, False
+        self.created = not os.path.exists(path)
+        try:
+            self.file = open(path, "w", encoding="utf-8")  # noqa: SIM115 - closed in close()
+        except OSError as e:
+            from dyadbot.errors import InputError
+
+            raise InputError(f"--telemetry {path}: cannot write it ({e.strerror}); give a file in a "
+                             "folder you can write to") from None
 
     def write(self, record: dict) -> None:
         self.file.write(json.dumps(record) + "\n")
         self.file.flush()
 
+    def try_write(self, record: dict) -> str | None:
+        """Write, or (once, the first time the file stops taking lines — a full disk, a
+        removed drive) return why not, for the caller to stop the robots softly."""
+        if self.failed:
+            return None
+        try:
+            self.write(record)
+            return None
+        except OSError as e:
+            self.failed = True
+            return (f"the telemetry file {self.path} could not be written ({e.strerror or e}); "
+                    "the robots were stopped")
+
     def close(self) -> None:
         self.file.close()
+
+    def discard(self) -> None:
+        """Nothing ran (bad input): close, and remove the file if this writer made it."""
+        self.file.close()
+        if self.created:
+            with contextlib.suppress(OSError):
+                os.unlink(self.path)

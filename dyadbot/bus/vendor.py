@@ -46,6 +46,7 @@ class Vendor:
     error_bits: Mapping[int, str]  # bits of the health register / status error byte
     alert_bit: int  # status-packet error bit that means "read the health register"
     eeprom_lock_register: str | None  # written 0 before and 1 after an EEPROM write
+    bus_watchdog: str | None = None  # register of a servo-side communication watchdog, if any
 
     def describe_alarm(self, error_byte: int, health_value: int | None) -> str | None:
         """A readable alarm, or None. Only the status error byte can raise one (servos flag

@@ -3,7 +3,8 @@
 Bad input (a port, baud rate, ids, model number, trajectory or calibration that does not
 fit) raises an InputError before anything moves: one line, exit code 2. A fault while
 running is reported after the robots were stopped and torque went off: exit code 1.
-Ctrl-C eases to rest and exits with 130.
+Ctrl-C (or SIGTERM) holds, turns torque off and exits with 130. Every command that opens a
+port takes its lock: a port another dyadbot process holds is bad input (exit 2, naming it).
 """
 
 from __future__ import annotations
@@ -62,17 +63,23 @@ def _output_npz(path: str) -> Path:
         raise InputError(f"output {p}: folder {parent} does not exist; create it first")
     if p.is_dir():
         raise InputError(f"output {p} is a folder; give a file name")
-    return p
+    from dyadbot.atomic import check_writable
+
+    return check_writable(p, "output")  # before the servos are touched, not after the recording
 
 
 def require_port(path: str) -> None:
     from dyadbot.bus.errors import PortNotFoundError
+    from dyadbot.serial_path import serial_port_problem
 
     if not os.path.exists(path):
         raise PortNotFoundError(
             f"serial port {path} does not exist; plug in the USB adapter and check the name "
             "(`ls /dev/ttyUSB* /dev/ttyACM*`), or try the emulator: `dyadbot emulate --robot NAME`"
         )
+    problem = serial_port_problem(path)
+    if problem:
+        raise PortNotFoundError(problem)
 
 
 def parse_ports(specs: list[str] | None, robot_names: tuple[str, ...]) -> dict[str, str]:
@@ -121,15 +128,14 @@ def fault_after_arg(args) -> float:
     return _number(value, "--fault-after-ms", 20, 5000) / 1000.0
 
 
-def _check(traj) -> None:
+def _check(traj, robots) -> None:
     """The MuJoCo check must pass before hardware moves (unless --force)."""
     try:
         from sim.check import check_trajectory
     except ImportError as e:
         raise InputError(f"the MuJoCo check is not available ({e}); pass --force to play without it") from None
-    from dyadbot.robot import load_robot
 
-    report = check_trajectory(traj, [load_robot(r) for r in traj.robots])
+    report = check_trajectory(traj, robots)
     if not report.passed:
         reasons = "; ".join(str(r) for r in list(getattr(report, "reasons", []))[:3]) or "see `dyadbot check`"
         raise InputError(f"the MuJoCo check failed ({reasons}); refusing to drive hardware — fix the "
@@ -138,12 +144,16 @@ def _check(traj) -> None:
 
 # --- play ------------------------------------------------------------------------------------
 
-def play_on_ports(traj, port_specs: list[str] | None, args) -> int:
+def play_on_ports(traj, port_specs: list[str] | None, args, robots=None) -> int:
     """Stream an in-memory trajectory to hardware (used by `play` and by `replay --port`).
 
-    The caller has already run (or skipped) the MuJoCo check."""
+    `robots`: the robot of each track (default: the installed robots the tracks name; never a
+    path from the file). The caller has already run (or skipped) the MuJoCo check."""
     from dyadbot.bus.errors import BusFault
     from dyadbot.bus.play import PlayOptions, play_trajectory
+    from dyadbot.robot_choice import robots_for
+
+    robots = robots_for(traj, robots)
 
     ports = parse_ports(port_specs, traj.robots)
     if not ports:
@@ -165,7 +175,7 @@ def play_on_ports(traj, port_specs: list[str] | None, args) -> int:
         retries=getattr(args, "retries", None),
     )
     try:
-        report = play_trajectory(traj, ports, options=options)
+        report = play_trajectory(traj, ports, robots=robots, options=options)
     except BusFault as e:  # found while arming; torque is off again
         print(f"error: {e}", file=sys.stderr)
         return EXIT_FAULT
@@ -191,11 +201,14 @@ def print_outcome(report, quiet: bool, lost_input: str | None = None) -> int:
 
 
 def cmd_play(args) -> int:
+    from dyadbot.cli.common import robots_option
+    from dyadbot.robot_choice import robots_for
     from dyadbot.trajectory import Trajectory
 
     traj = Trajectory.load(args.trajectory)
+    robots = robots_for(traj, robots_option(args.robots))
     if args.dry_run:
-        return _dry_run(traj, args)
+        return _dry_run(traj, args, robots)
     ports = parse_ports(args.port, traj.robots)
     if not ports:
         raise InputError("give one --port ROBOT=PATH per robot (e.g. --port desk-dxl=/dev/ttyUSB0), "
@@ -203,21 +216,23 @@ def cmd_play(args) -> int:
     for path in ports.values():
         require_port(path)
     if not args.force:
-        _check(traj)
-    return play_on_ports(traj, args.port, args)
+        _check(traj, robots)
+    return play_on_ports(traj, args.port, args, robots)
 
 
-def _dry_run(traj, args) -> int:
+def _dry_run(traj, args, robots) -> int:
     from dyadbot.bus.emulator import BusEmulator
-    from dyadbot.robot import load_robot
 
     names = list(parse_ports(args.port, traj.robots)) if args.port else list(traj.robots)
-    emulators = [BusEmulator.for_robot(load_robot(n)).start() for n in names]
+    if not args.force:  # the same check as on hardware
+        _check(traj, robots)
+    by_name = {r.name: r for r in robots}
+    emulators = [BusEmulator.for_robot(by_name[n]).start() for n in names]
     try:
         specs = [f"{n}={e.path}" for n, e in zip(names, emulators, strict=True)]
         if not args.quiet:
             print("dry run: streaming to emulated buses " + ", ".join(specs), file=sys.stderr)
-        return play_on_ports(traj, specs, args)
+        return play_on_ports(traj, specs, args, robots)
     finally:
         for e in emulators:
             e.stop()
@@ -392,6 +407,9 @@ def register(sub) -> None:
     p = command(sub, "play", "Stream a trajectory to servo buses (after a passing MuJoCo check).",
                 "dyadbot play talk_traj.npz --port desk-dxl=/dev/ttyUSB0 --port desk-sts=/dev/ttyUSB1", _faults_exit_1(cmd_play))
     p.add_argument("trajectory", help="trajectory file (.npz)")
+    p.add_argument("--robots", metavar="NAME_OR_PATH[,NAME_OR_PATH]",
+                   help="the robot.toml of each track (default: the installed robots the tracks "
+                        "name; a trajectory never chooses a robot.toml itself)")
     p.add_argument("--port", action="append", metavar="ROBOT=PATH",
                    help="serial port per robot, e.g. desk-dxl=/dev/ttyUSB0 (repeatable)")
     p.add_argument("--force", action="store_true", help="play even when the MuJoCo check fails")

@@ -6,8 +6,11 @@ import argparse
 import json
 from pathlib import Path
 
+from dyadbot.atomic import check_writable
 from dyadbot.errors import InputError
 from dyadbot.robot import RobotDescription, load_robot
+
+MAX_VIDEO_FPS = 120.0
 
 
 def command(sub, name: str, help: str, example: str, func) -> argparse.ArgumentParser:
@@ -25,18 +28,25 @@ def robots_arg(spec: str) -> list[RobotDescription]:
     return [load_robot(n) for n in names]
 
 
+def robots_option(spec: str | None) -> list[RobotDescription] | None:
+    """`--robots` of a command that reads a trajectory: None (use the installed robots its
+    tracks name) or the robots the user names (docs/robot-description.md, trust rule)."""
+    return robots_arg(spec) if spec else None
+
+
 def output_path(path: str | None, suffixes: tuple[str, ...], what: str) -> Path | None:
-    """Validate an output path before any long work starts."""
+    """Validate an output path before any long work starts: suffix, folder, writable."""
     if path is None:
         return None
     p = Path(path)
     if p.suffix.lower() not in suffixes:
         raise InputError(f"{what} {p}: use a file name ending in {' or '.join(suffixes)}")
-    if not (p.parent if str(p.parent) else Path(".")).is_dir():
-        raise InputError(f"{what} {p}: folder {p.parent} does not exist; create it first")
-    if p.is_dir():
-        raise InputError(f"{what} {p} is a folder; give a file name")
-    return p
+    return check_writable(p, what)
+
+
+def output_dir(path: str, what: str) -> Path:
+    """Validate an output folder before any long work starts (it may not exist yet)."""
+    return check_writable(path, what, folder=True)
 
 
 def rate_arg(value: str) -> float:
@@ -47,6 +57,12 @@ def rate_arg(value: str) -> float:
     if not 1.0 <= rate <= 1000.0:
         raise InputError(f"--rate {rate:g} Hz is outside 1..1000 Hz")
     return rate
+
+
+def video_fps_arg(value: float) -> float:
+    if not 1.0 <= float(value) <= MAX_VIDEO_FPS:
+        raise InputError(f"--video-fps {value:g} is outside 1..{MAX_VIDEO_FPS:g} frames per second")
+    return float(value)
 
 
 def size_arg(value: str) -> tuple[int, int]:
@@ -65,15 +81,19 @@ def load_trajectory(path: str):
     return Trajectory.load(path)
 
 
-def robots_of(traj) -> list[RobotDescription]:
-    return [load_robot(r) for r in traj.robots]
+def robots_of(traj, robots: list[RobotDescription] | None = None) -> list[RobotDescription]:
+    """The robot of each track: `robots` (named by the user) matched to the tracks, else the
+    installed robot of each track's name — never a path from the file (`robot_choice`)."""
+    from dyadbot.robot_choice import robots_for
+
+    return robots_for(traj, robots)
 
 
-def run_check(traj, as_json: bool, report_path: Path | None):
+def run_check(traj, as_json: bool, report_path: Path | None, robots=None):
     from dyadbot.atomic import atomic_output
     from sim.check import check_trajectory
 
-    report = check_trajectory(traj, robots_of(traj))
+    report = check_trajectory(traj, robots_of(traj, robots))
     if as_json:
         print(json.dumps(report.to_json(), indent=2))
     else:
@@ -85,21 +105,23 @@ def run_check(traj, as_json: bool, report_path: Path | None):
 
 
 def render_outputs(traj, video: Path | None, plot: Path | None, motion=None, fps=30.0,
-            size=(640, 360), progress=True, audio=None) -> None:
+            size=(640, 360), progress=True, audio=None, robots=None) -> None:
+    if video or plot:
+        robots = robots_of(traj, robots)
     if video:
         from sim.render import render_video
 
-        render_video(traj, video, robots=robots_of(traj), motion=motion, fps=fps, size=size,
+        render_video(traj, video, robots=robots, motion=motion, fps=fps, size=size,
                      progress=progress, audio=audio)
         print(f"wrote {video}")
     if plot:
         from sim.plot import plot_trajectory
 
-        plot_trajectory(traj, plot, robots=robots_of(traj))
+        plot_trajectory(traj, plot, robots=robots)
         print(f"wrote {plot}")
 
 
-def finish_on_hardware(traj, report, args) -> int:
+def finish_on_hardware(traj, report, args, robots=None) -> int:
     """After a check: stream to the `--port`s if any (only when the check passed, or with
     --force), and return the command's exit code (0 pass, 1 check failed)."""
     if getattr(args, "port", None):
@@ -108,5 +130,5 @@ def finish_on_hardware(traj, report, args) -> int:
                              "Fix the motion or pass --force if you are sure")
         from dyadbot.cli.bus_commands import play_on_ports
 
-        return play_on_ports(traj, args.port, args)
+        return play_on_ports(traj, args.port, args, robots)
     return 0 if report.passed else 1

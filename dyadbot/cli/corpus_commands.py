@@ -31,8 +31,10 @@ def _integer(value: str, flag: str) -> int:
 
 
 def cmd_synth(args) -> int:
+    from dyadbot.cli.common import output_dir
     from dyadbot.corpus.writer import CorpusSpec, synth_corpus
 
+    output_dir(args.output, "corpus folder")
     spec = CorpusSpec(Path(args.output), _number(args.hours, "--hours"), _integer(args.seed, "--seed"),
                       _number(args.clip_seconds, "--clip-seconds"), _integer(args.jobs, "--jobs"),
                       _integer(args.identities, "--identities"))

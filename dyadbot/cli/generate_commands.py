@@ -10,6 +10,7 @@ import numpy as np
 from dyadbot.cli.common import (
     command,
     finish_on_hardware,
+    output_dir,
     output_path,
     rate_arg,
     render_outputs,
@@ -125,10 +126,10 @@ def cmd_run(args) -> int:
     if traj_out:
         traj.save(traj_out)
         print(f"wrote {traj_out}")
-    report = run_check(traj, False, report_path)
+    report = run_check(traj, False, report_path, robots)
     render_outputs(traj, video, None, motion, size=size, progress=not args.quiet,
-                   audio=args.conversation[0] if len(args.conversation) == 1 else None)
-    return finish_on_hardware(traj, report, args)
+                   audio=args.conversation[0] if len(args.conversation) == 1 else None, robots=robots)
+    return finish_on_hardware(traj, report, args, robots)
 
 
 def cmd_demo(args) -> int:
@@ -138,9 +139,7 @@ def cmd_demo(args) -> int:
     from retarget import retarget_motion
 
     t0 = time.perf_counter()
-    out = Path(args.output)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"{out}: exists and is not a folder")
+    out = output_dir(args.output, "demo folder")
     size = size_arg(args.size)
     robots = robots_arg("desk-dxl,desk-sts")
     audio = None
@@ -162,9 +161,9 @@ def cmd_demo(args) -> int:
     motion.save(out / "demo_motion.npz")
     traj, _ = retarget_motion(motion, robots)
     traj.save(out / "demo_trajectory.npz")
-    report = run_check(traj, False, out / "demo_check.json")
+    report = run_check(traj, False, out / "demo_check.json", robots)
     render_outputs(traj, out / "demo.mp4", out / "demo_joints.png", motion, size=size,
-                   progress=not args.quiet, audio=audio)
+                   progress=not args.quiet, audio=audio, robots=robots)
     verdict = "PASS" if report.passed else "FAIL"
     print(f"demo written to {out}/ in {time.perf_counter() - t0:.1f} s: demo.mp4 (people left, "
           f"robots right{', with the conversation as sound' if audio else ''}), demo_joints.png, "

@@ -3,7 +3,7 @@
 Bad input (no or two inputs, an unknown device or channel, a bad file, a port that does not
 exist, a robot that does not answer) is one line and exit code 2, before anything moves. A
 fault while running — the audio input lost, a bus fault — is one line after the robots were
-stopped and torque went off: exit code 1. Ctrl-C eases to rest: 130.
+stopped and torque went off: exit code 1. Ctrl-C holds, then torque off: 130.
 """
 
 from __future__ import annotations
@@ -133,7 +133,7 @@ def cmd_live(args) -> int:
         quiet = bool(args.quiet)
         if not quiet:
             where = ", ".join(f"{n}={p}{' (emulated)' if n in missing else ''}" for n, p in ports.items())
-            print(f"live: {source.description} → {where}; Ctrl-C stops (eases to rest, torque off)",
+            print(f"live: {source.description} → {where}; Ctrl-C stops (hold, torque off)",
                   file=sys.stderr)
         play = PlayOptions(settings=StreamSettings(realtime=bool(args.realtime),
                                                    fault_after_s=fault_after),

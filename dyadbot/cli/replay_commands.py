@@ -13,10 +13,13 @@ from dyadbot.cli.common import (
     rate_arg,
     render_outputs,
     robots_arg,
+    robots_of,
+    robots_option,
     run_check,
     size_arg,
+    video_fps_arg,
 )
-from dyadbot.robot import available_robots, load_robot
+from dyadbot.robot import available_robots, installed_robot
 
 DEFAULT_ROBOTS = "desk-dxl,desk-sts"
 
@@ -24,7 +27,7 @@ DEFAULT_ROBOTS = "desk-dxl,desk-sts"
 # --- commands ------------------------------------------------------------------------------
 
 def cmd_robots(args) -> int:
-    robots = [load_robot(p.parent) for p in available_robots().values()]
+    robots = [installed_robot(name) for name in available_robots()]
     if args.json:
         print(json.dumps([{
             "name": r.name, "description": r.description, "protocol": r.bus.protocol,
@@ -59,13 +62,13 @@ def _retarget(args):
         from dyadbot.motion import DyadMotion
 
         motion = DyadMotion.stack([motion, mirror_motion(motion)], source=motion.source)
-    return motion, traj, summaries
+    return motion, traj, summaries, robots
 
 
 def cmd_retarget(args) -> int:
     out = output_path(args.output, (".npz",), "trajectory")
     csv_out = output_path(args.csv, (".csv",), "CSV")
-    _, traj, summaries = _retarget(args)
+    _, traj, summaries, _ = _retarget(args)
     traj.save(out)
     if csv_out:
         traj.to_csv(csv_out)
@@ -80,7 +83,8 @@ def cmd_retarget(args) -> int:
 
 def cmd_check(args) -> int:
     report_path = output_path(args.report, (".json",), "report")
-    report = run_check(load_trajectory(args.trajectory), args.json, report_path)
+    robots = robots_option(args.robots)
+    report = run_check(load_trajectory(args.trajectory), args.json, report_path, robots)
     return 0 if report.passed else 1
 
 
@@ -88,13 +92,16 @@ def cmd_render(args) -> int:
     video = output_path(args.output, (".mp4",), "video")
     plot = output_path(args.plot, (".png",), "plot")
     size = size_arg(args.size)
+    fps = video_fps_arg(args.video_fps)
     traj = load_trajectory(args.trajectory)
+    robots = robots_of(traj, robots_option(args.robots))
     motion = None
     if args.motion:
         from dyadbot.importers import load_motion
 
         motion = load_motion(args.motion)
-    render_outputs(traj, video, plot, motion, fps=args.video_fps, size=size, progress=not args.quiet)
+    render_outputs(traj, video, plot, motion, fps=fps, size=size, progress=not args.quiet,
+                   robots=robots)
     return 0
 
 
@@ -109,17 +116,17 @@ def cmd_replay(args) -> int:
 
         for path in parse_ports(args.port, tuple(r.name for r in robots_arg(args.robots))).values():
             require_port(path)
-    motion, traj, summaries = _retarget(args)
+    motion, traj, summaries, robots = _retarget(args)
     if not args.json:
         for s in summaries:
             print(s.format())
     if traj_out:
         traj.save(traj_out)
         print(f"wrote {traj_out}")
-    report = run_check(traj, args.json, report_path)
+    report = run_check(traj, args.json, report_path, robots)
     render_outputs(traj, video, plot, motion if args.stick_figures else None, size=size,
-            progress=not args.quiet)
-    return finish_on_hardware(traj, report, args)
+            progress=not args.quiet, robots=robots)
+    return finish_on_hardware(traj, report, args, robots)
 
 
 # --- registration --------------------------------------------------------------------------
@@ -132,6 +139,12 @@ def _motion_args(p) -> None:
                    help="drive both robots from a one-person file (the second mirrors the first)")
     p.add_argument("--rate", default="100", help="control rate of the trajectory in Hz (default 100)")
     p.add_argument("--fps", type=float, default=None, help="frame rate of the motion when the file has none")
+
+
+def _trajectory_robots_arg(p) -> None:
+    p.add_argument("--robots", metavar="NAME_OR_PATH[,NAME_OR_PATH]",
+                   help="the robot.toml of each track (default: the installed robots the tracks "
+                        "name; a trajectory never chooses a robot.toml itself)")
 
 
 def register(sub) -> None:
@@ -149,12 +162,14 @@ def register(sub) -> None:
     p = command(sub, "check", "Run a trajectory through the MuJoCo scene and judge it (exit 1 = fail).",
                 "dyadbot check talk_traj.npz --json", cmd_check)
     p.add_argument("trajectory", help="trajectory file (.npz)")
+    _trajectory_robots_arg(p)
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--report", help="also write the JSON report to this file")
 
     p = command(sub, "render", "Render a trajectory to an MP4 video (and optionally a joint plot).",
                 "dyadbot render talk_traj.npz -o talk.mp4 --plot talk.png --motion talk.npz", cmd_render)
     p.add_argument("trajectory", help="trajectory file (.npz)")
+    _trajectory_robots_arg(p)
     p.add_argument("-o", "--output", required=True, help="video file to write (.mp4)")
     p.add_argument("--plot", help="also write a PNG of each joint against its limits")
     p.add_argument("--motion", help="motion file to draw beside the robots as stick figures")

@@ -13,7 +13,7 @@ import sys
 import warnings
 from pathlib import Path
 
-from dyadbot.cli.common import command
+from dyadbot.cli.common import command, output_dir
 from dyadbot.errors import InputError
 
 VQ_STREAM_CHOICES = ("speaker_body", "speaker_hands", "listener_face", "listener_body",
@@ -67,6 +67,7 @@ def _clips(args, audio: bool, feature_config=None):
 
 def cmd_train_vqvae(args) -> int:
     _need("torch")
+    output_dir(args.output, "run folder")
     from dyadbot.training import ddp, train_vqvae
     from dyadbot.training.loop import LoopSettings
     from dyadbot.training.parts import VQ_STREAMS, stream
@@ -94,6 +95,7 @@ def cmd_train_vqvae(args) -> int:
 
 def cmd_train_face(args) -> int:
     _need("torch")
+    output_dir(args.output, "run folder")
     from dyadbot.training import ddp, train_face
     from dyadbot.training.loop import LoopSettings
 
@@ -114,6 +116,7 @@ def cmd_train_face(args) -> int:
 
 def cmd_train_transformer(args) -> int:
     _need("torch")
+    output_dir(args.output, "run folder")
     from dyadbot.training import ddp, train_transformer
     from dyadbot.training.loop import LoopSettings
 
@@ -138,6 +141,7 @@ def cmd_train_transformer(args) -> int:
 
 def cmd_train_fgd(args) -> int:
     _need("torch", "onnx", "onnxruntime")
+    output_dir(args.output, "run folder")
     import torch
 
     from dyadbot.training.fgd import FgdConfig, export_extractor, train_fgd
@@ -192,6 +196,7 @@ def _vq_paths(items: list[str]) -> dict[str, Path]:
 
 def cmd_export(args) -> int:
     _need("torch", "onnx", "onnxruntime")
+    output_dir(args.output, "model folder")
     from dyadbot.training.export import export_model_dir
 
     manifest = export_model_dir(args.checkpoints, args.output, int8=args.int8)

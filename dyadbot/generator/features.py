@@ -44,7 +44,19 @@ def speaking_flags(conv: Conversation, feats: tuple[AudioFeatures, AudioFeatures
         if conv.shared:
             flags = np.concatenate([flags, np.zeros_like(flags)])
     if not flags.any():
-        raise ConversationError(
-            f"{conv.source}: no speech found (the recording is silent or very quiet); give a "
-            "recording of the conversation, or a turns file (--turns)")
+        raise ConversationError(f"{conv.source}: no speech found ({_loudness(conv)}); give a "
+                                "recording of the conversation, or a turns file (--turns)")
     return flags
+
+
+QUIET_DBFS = -50.0  # below this RMS level a recording counts as silent or very quiet
+
+
+def _loudness(conv: Conversation) -> str:
+    """Why no speech was found: the recording is quiet, or it has sound but no voice in it."""
+    rms = max(float(np.sqrt(np.vdot(s, s) / s.size)) if s.size else 0.0 for s in conv.signals)
+    level = 20 * np.log10(rms) if rms > 0 else -np.inf
+    if level < QUIET_DBFS:
+        return "the recording is silent or very quiet"
+    return (f"the recording has sound at {level:.0f} dBFS RMS but no voiced speech in it: noise, "
+            "music or hum?")

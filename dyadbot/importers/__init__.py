@@ -41,6 +41,8 @@ def load_motion(path: str | Path, fps: float | None = None, *,
     has) decodes SHOW's PCA hands; without it they are left at rest.
     """
     p = Path(path)
+    if fps is not None:  # before reading: a bad rate is refused before any note about the file
+        choose_fps(None, fps, str(p))
     suffix = p.suffix.lower()
     if suffix == ".npz":
         return _load_npz(p, fps)

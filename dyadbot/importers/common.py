@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dyadbot import limits
 from dyadbot.arrays import require_finite
 from dyadbot.errors import MotionFormatError
 
@@ -31,10 +32,14 @@ def note(message: str) -> None:
 def require_file(path: str | Path) -> Path:
     """The path as a Path, if it names a non-empty file."""
     p = Path(path)
+    if p.is_dir():
+        raise MotionFormatError(f"{p}: is a folder, not a file; give the path of a motion file")
     if not p.is_file():
         raise MotionFormatError(f"{p}: file not found; check the path")
-    if p.stat().st_size == 0:
+    size = p.stat().st_size
+    if size == 0:
         raise MotionFormatError(f"{p}: file is empty; re-export it")
+    limits.check_total_bytes(size, "the file", str(p), MotionFormatError)
     return p
 
 
@@ -81,7 +86,7 @@ def shape_vector(value: object, key: str, where: str) -> np.ndarray:
 
 
 def frame_rate(value: object, key: str, where: str) -> float:
-    """A stored frame rate as a positive float."""
+    """A stored frame rate as a positive float (`choose_fps` checks its range)."""
     arr = numbers(value, key, where)
     if arr.size != 1 or float(arr.reshape(-1)[0]) <= 0:
         raise MotionFormatError(f"{where}: '{key}' is {arr.reshape(-1)[:3].tolist()}; expected one positive frame rate")
@@ -89,15 +94,18 @@ def frame_rate(value: object, key: str, where: str) -> float:
 
 
 def choose_fps(stored: float | None, given: float | None, where: str) -> float:
-    """The frame rate to use: `given` wins (with a note when it differs), else `stored`, else 30."""
+    """The frame rate to use: `given` wins (with a note when it differs), else `stored`, else 30;
+    within MIN_FPS..MAX_FPS of `dyadbot.limits`."""
     if given is not None:
-        fps = float(given)
-        if not np.isfinite(fps) or fps <= 0:
-            raise MotionFormatError(f"{where}: fps {given!r} is not a positive number")
+        fps = limits.check_fps(given, where, MotionFormatError, "give a rate within the range",
+                               what="the frame rate given (--fps)")
         if stored is not None and abs(stored - fps) > 1e-6:
             note(f"{where}: the file says {stored:g} fps; using the {fps:g} fps you gave")
         return fps
-    return DEFAULT_FPS if stored is None else stored
+    if stored is None:
+        return DEFAULT_FPS
+    return limits.check_fps(stored, where, MotionFormatError, "give the right rate with --fps",
+                            what="the stored frame rate")
 
 
 def first_present(data: Mapping[str, object], keys: tuple[str, ...]) -> str | None:

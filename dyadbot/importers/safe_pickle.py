@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dyadbot import limits
 from dyadbot.errors import MotionFormatError
 from dyadbot.importers import torch_tensors as tt
 from dyadbot.importers.common import require_file
@@ -47,6 +48,7 @@ def _frombuffer(buf: object, dtype: np.dtype, shape: tuple, order: str) -> np.nd
     """Stand-in for numpy's protocol-5 `_frombuffer` (copies, so the array owns its data)."""
     if not isinstance(dtype, np.dtype) or dtype.hasobject:
         raise MotionFormatError("the pickle holds an array of Python objects, which dyadbot never loads")
+    _check_declared(shape, dtype)
     return np.frombuffer(bytes(memoryview(buf)), dtype=dtype).reshape(shape, order=order).copy()
 
 
@@ -54,11 +56,46 @@ _RECONSTRUCT = np.ndarray.__reduce__(np.empty(0))[0]
 _SCALAR = np.float64(0).__reduce__()[0]
 
 
+def _check_declared(shape: object, dtype: object) -> None:
+    """A pickle may ask numpy for any shape; check its size before numpy allocates it."""
+    try:
+        dims = (shape,) if isinstance(shape, int) else tuple(int(n) for n in shape)  # type: ignore[union-attr]
+        itemsize = np.dtype(dtype).itemsize
+    except (TypeError, ValueError) as e:
+        raise MotionFormatError(f"the pickle asks for an array of invalid shape or type ({e})") from None
+    if any(n < 0 for n in dims):
+        raise MotionFormatError(f"the pickle asks for an array of negative shape {dims}")
+    limits.check_bytes(limits.array_nbytes(dims, itemsize), f"an array of shape {dims}", "",
+                       MotionFormatError)
+
+
+class _Ndarray:
+    """Stand-in for `numpy.ndarray` as a pickle names it: calling it checks the size first."""
+
+    def __new__(cls, shape, dtype=float, *args, **kwargs):
+        _check_declared(shape, dtype)
+        return np.ndarray(shape, dtype, *args, **kwargs)
+
+
+def _reconstruct(cls: object, shape: object, typecode: object) -> np.ndarray:
+    """Stand-in for numpy's `_reconstruct` (the first step of every pickled ndarray)."""
+    if cls is not _Ndarray:
+        raise MotionFormatError("the pickle rebuilds an array of a class other than numpy.ndarray")
+    _check_declared(shape, np.uint8)
+    return _RECONSTRUCT(np.ndarray, shape, typecode)
+
+
+def _scalar(dtype: object, *data: object) -> object:
+    """Stand-in for numpy's `scalar`: one value of `dtype`, whose size is checked first."""
+    _check_declared((1,), dtype)
+    return _SCALAR(dtype, *data)
+
+
 def _allow_list() -> dict[tuple[str, str], object]:
     allowed: dict[tuple[str, str], object] = {
         ("collections", "OrderedDict"): collections.OrderedDict,
         ("_codecs", "encode"): _latin1_bytes,
-        ("numpy", "ndarray"): np.ndarray,
+        ("numpy", "ndarray"): _Ndarray,
         ("numpy", "dtype"): np.dtype,
         ("torch._utils", "_rebuild_tensor"): tt.rebuild_tensor,
         ("torch._utils", "_rebuild_tensor_v2"): tt.rebuild_tensor_v2,
@@ -71,8 +108,8 @@ def _allow_list() -> dict[tuple[str, str], object]:
         ("torch.nn.parameter", "Parameter"): tt.TensorType,
     }
     for core in ("numpy.core", "numpy._core"):
-        allowed[(f"{core}.multiarray", "_reconstruct")] = _RECONSTRUCT
-        allowed[(f"{core}.multiarray", "scalar")] = _SCALAR
+        allowed[(f"{core}.multiarray", "_reconstruct")] = _reconstruct
+        allowed[(f"{core}.multiarray", "scalar")] = _scalar
         allowed[(f"{core}.numeric", "_frombuffer")] = _frombuffer
     for name, kind in tt.STORAGE_TYPES.items():
         for module in ("torch", "torch.cuda", "torch.storage"):
@@ -210,6 +247,8 @@ def _load_legacy(f: io.BytesIO, where: str) -> object:
         (count,) = struct.unpack("<q", _read_exact(f, 8, where))
         if count != numel:
             raise MotionFormatError(f"{where}: a torch storage says {count} elements, its tensor {numel}")
+        limits.check_bytes(count * kind.dtype.itemsize, f"a torch storage of {count} elements", where,
+                           MotionFormatError)
         data[key] = kind.from_bytes(_read_exact(f, count * kind.dtype.itemsize, where))
 
     def resolve(pid: tuple) -> tt.TorchStorage:
@@ -228,6 +267,8 @@ def _load_zip(raw: bytes, where: str) -> object:
     """A torch.save zip archive: `<prefix>data.pkl` with storages in `<prefix>data/<key>`."""
     with zipfile.ZipFile(io.BytesIO(raw)) as z:
         names = z.namelist()
+        limits.check_total_bytes(sum(i.file_size for i in z.infolist()), "the torch archive unpacked",
+                                 where, MotionFormatError)
         pkl = [n for n in names if n.endswith("data.pkl") and n.count("/") <= 1]
         if not pkl:
             raise MotionFormatError(
@@ -246,6 +287,8 @@ def _load_zip(raw: bytes, where: str) -> object:
                 member = f"{prefix}data/{key}"
                 if member not in names:
                     raise MotionFormatError(f"{where}: the torch archive lacks {member}; it is incomplete")
+                limits.check_bytes(numel * kind.dtype.itemsize, f"torch storage {member}", where,
+                                   MotionFormatError)
                 if z.getinfo(member).file_size != numel * kind.dtype.itemsize:
                     raise MotionFormatError(f"{where}: {member} has the wrong size; the archive is damaged")
                 cache[key] = kind.from_bytes(z.read(member), order)

@@ -9,12 +9,12 @@ upright (see `world`). TalkSHOW writes 30 fps and stores no rate.
 
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from dyadbot import smplx_layout as L
+from dyadbot.array_headers import EMPTY_ZIP, NPY_MAGIC, ZIP_MAGIC, check_npy_header, read_npy_header
 from dyadbot.errors import MotionFormatError
 from dyadbot.importers import common as c
 from dyadbot.importers import world
@@ -40,22 +40,32 @@ def to_smplx(rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return poses, rows[:, _EXPRESSION]
 
 
+def _load_npy(p: Path, where: str) -> np.ndarray:
+    """The array of an .npy file, its header checked against the caps before loading."""
+    with open(p, "rb") as f:
+        head = f.read(len(NPY_MAGIC))
+        if head[:4] in (ZIP_MAGIC, EMPTY_ZIP):
+            raise MotionFormatError(f"{where}: is an .npz archive, not an .npy array; name it .npz")
+        if head != NPY_MAGIC:
+            raise MotionFormatError(f"{where}: not a valid .npy file (no numpy header); the file is "
+                                    "damaged or in another format")
+        f.seek(0)
+        shape, dtype = read_npy_header(f, where, MotionFormatError)
+    check_npy_header(shape, dtype, "the array", where, MotionFormatError,
+                     "save the motion as a plain numeric array")
+    try:
+        return np.load(p, allow_pickle=False)
+    except ValueError as e:
+        raise MotionFormatError(f"{where}: not a readable .npy array ({e}); the file may be truncated") from None
+    except (OSError, EOFError) as e:
+        raise MotionFormatError(f"{where}: not a readable .npy array ({type(e).__name__}: {e})") from None
+
+
 def read(path: str | Path, fps: float | None = None, hand_basis: HandBasis | None = None) -> DyadMotion:
     """Read a TalkSHOW generated motion."""
     p = c.require_file(path)
     where = str(p)
-    try:
-        arr = np.load(p, allow_pickle=False)
-    except ValueError as e:
-        if "pickle" in str(e):
-            raise MotionFormatError(f"{where}: contains pickled Python objects, which dyadbot never loads; "
-                                    "save the motion as a plain numeric array") from None
-        raise MotionFormatError(f"{where}: not a readable .npy array ({e}); the file may be truncated") from None
-    except (OSError, EOFError, zipfile.BadZipFile) as e:
-        raise MotionFormatError(f"{where}: not a readable .npy array ({type(e).__name__}: {e})") from None
-    if not isinstance(arr, np.ndarray):
-        arr.close()
-        raise MotionFormatError(f"{where}: is an .npz archive, not an .npy array; name it .npz")
+    arr = _load_npy(p, where)
     rows = c.numbers(arr, "array", where)
     if rows.ndim == 3 and rows.shape[2] == WIDTH:
         if rows.shape[0] > 1:

@@ -2,7 +2,9 @@
 
 Pickled tensors name torch's rebuild functions and storage classes; `safe_pickle` maps those
 names to the stand-ins here. A storage is a flat numpy array of its elements; a tensor is a
-strided view of it, copied out.
+strided view of it, copied out — after checking the tensor's declared size against
+`dyadbot.limits.MAX_ARRAY_BYTES` (a stride-0 tensor of a one-element storage can declare
+gigabytes in a few hundred bytes of file).
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dyadbot import limits
 from dyadbot.errors import MotionFormatError
 
 
@@ -85,6 +88,8 @@ def _strided(flat: np.ndarray, offset: object, size: object, stride: object) -> 
     shape, steps = _ints(size, "size"), _ints(stride, "stride")
     if not isinstance(offset, int) or offset < 0 or len(shape) != len(steps):
         raise MotionFormatError("a pickled tensor has an invalid offset or stride")
+    limits.check_bytes(limits.array_nbytes(shape, flat.itemsize), f"a pickled tensor of size {shape}",
+                       "", MotionFormatError)
     if 0 in shape:
         return np.empty(shape, dtype=flat.dtype)
     last = offset + sum((n - 1) * s for n, s in zip(shape, steps, strict=True))

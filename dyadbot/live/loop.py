@@ -2,9 +2,10 @@
 
 Threads: the audio source's own (a file paced in real time, or PortAudio's callbacks), one
 compute thread (features, voice activity, one generator step per window, poses, retarget of
-every robot, goals into each robot's `GoalFeed`), one control thread per bus (the
-`RobotStreamer`s, unchanged safety), and the calling thread, which supervises: signals,
-telemetry, the viewer, and the end of the run.
+every robot, goals into each robot's `GoalFeed`), and the calling thread, which supervises:
+signals, telemetry, the viewer, and the end of the run. The control loops (one
+`RobotStreamer` per bus, unchanged safety) run in the bus process (`dyadbot.bus.live_play`),
+so that the model's compute never holds a GIL they need.
 
 Goals are due at a **playout delay** after the sound they answer: what the model's structure
 needs (`LiveGenerator.budget.playout_s`) plus one audio block plus an allowance for compute,
@@ -13,8 +14,8 @@ which adapts to the 95th percentile of the last ~10 s of compute time (+10 ms, w
 repeated or skipped now and then) so that motion never jumps; `delay_s` fixes it. A goal not ready by its tick is never
 played late: the feed blends to the idle motion and back (an "idle" event in telemetry and
 on stderr). Every way the run ends goes through the streamers' soft stop and torque off:
-the end of the recording (ease to rest), Ctrl-C (ease to rest; twice: hold), SIGTERM
-(hold), the audio input lost (ease to rest), a bus fault (hold, both robots by default),
+the end of the recording (ease to rest), Ctrl-C and SIGTERM (hold), the audio input lost
+(ease to rest), a bus fault or a telemetry file that stops taking lines (hold, both robots by default),
 an exception in the compute thread (hold, then re-raised).
 """
 
@@ -30,8 +31,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from dyadbot.bus.feed import FeedEvent, GoalFeed
-from dyadbot.bus.live_play import LiveBuses
+from dyadbot.bus.feed import FeedEvent
+from dyadbot.bus.live_play import LiveBuses, RemoteFeed
 from dyadbot.bus.play import EXIT_FAULT, EXIT_INTERRUPTED, EXIT_OK, PlayOptions, _signals
 from dyadbot.bus.stop import HOLD, REST
 from dyadbot.bus.streamer import RobotResult
@@ -151,7 +152,7 @@ class _Compute:
     """The compute thread: source blocks in, goals out."""
 
     def __init__(self, source, gen: LiveGenerator, people: Mapping[str, int],
-                 retargeters: Mapping[str, StreamRetargeter], feeds: Mapping[str, GoalFeed],
+                 retargeters: Mapping[str, StreamRetargeter], feeds: Mapping[str, RemoteFeed],
                  log: LatencyLog, control, delay_s: float, slow_step_s: float,
                  adaptive: tuple[float, float, float] | None = None):
         self.source, self.gen, self.people = source, gen, people
@@ -269,17 +270,23 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
                                                       opts.max_allowance_s)
     play = dataclasses.replace(opts.play, settings=dataclasses.replace(opts.play.settings,
                                                                        rate_hz=opts.rate_hz))
-    dt = 1.0 / opts.rate_hz
     people = {r.name: i for i, r in enumerate(robots) if r.name in ports}
-    buses = LiveBuses([r for r in robots if r.name in ports], ports, play)
-    starts = buses.open()
+    writer = TelemetryWriter(opts.telemetry_path) if opts.telemetry_path else None  # before anything moves
+    try:
+        buses = LiveBuses([r for r in robots if r.name in ports], ports, play)
+        buses.open()
+    except BaseException:
+        if writer:
+            writer.discard()
+        raise
     try:
         gen.warm_up()
     except BaseException:
         buses.close()
+        if writer:
+            writer.discard()
         raise
     idles = {r.name: IdleMotion(r) for r in robots if r.name in people}
-    startup = buses.startup_s({n: idles[n](0.0) for n in people})
     log = LatencyLog(source.sr, onsets=opts.onsets)
     report = LiveReport({}, delay)
 
@@ -289,10 +296,8 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
             note(f"{name}: {ev.detail}")
         return cb
 
-    feeds = {n: GoalFeed.startup_to_idle(starts[n], idles[n], startup, dt,
-                                         capacity=int(opts.queue_s * opts.rate_hz),
-                                         blend_s=opts.blend_s, on_event=on_event(n),
-                                         on_answer=log.answered) for n in people}
+    feeds = {n: RemoteFeed(idles[n], capacity=int(opts.queue_s * opts.rate_hz), blend_s=opts.blend_s,
+                           on_event=on_event(n), on_answer=log.answered) for n in people}
     retargeters = {r.name: StreamRetargeter(r, model.fps, opts.rate_hz) for r in robots if r.name in people}
     compute = _Compute(source, gen, people, retargeters, feeds, log, buses.control, delay,
                        opts.slow_step_s, adaptive)
@@ -301,17 +306,16 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
         from dyadbot.live.viewer import LiveViewer
 
         viewer = LiveViewer.open([r for r in robots if r.name in people], note)
-    writer = TelemetryWriter(opts.telemetry_path) if opts.telemetry_path else None
     show = sys.stderr.isatty() if opts.status is None else opts.status
     control = buses.control
     with _signals(control, play.handle_signals):
         try:
-            buses.start(feeds)
+            buses.start(feeds, status_every_s=0.03 if viewer else 0.25)
         except BaseException:
             if viewer:
                 viewer.close()
             if writer:
-                writer.close()
+                writer.discard()
             raise
         t_start, cpu0 = time.monotonic(), _cpu_s()
         report.rss_mb.append((0.0, _rss_mb()))
@@ -329,7 +333,9 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
                     control.request(REST, f"--duration {opts.max_s:g} s reached")
                 if viewer is not None:
                     if viewer.running:
-                        viewer.show({st.name: st.limiter.q for st in buses.streamers})
+                        q = buses.positions()
+                        if q:
+                            viewer.show(q)
                     else:
                         control.request(REST, "viewer closed")
                 if now >= next_report:
@@ -339,8 +345,10 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
                     last_parts = len(log.window_parts)
                     line = _telemetry(buses, feeds, compute, recent, now - t_start,
                                       (_cpu_s() - cpu0) / max(now - t_start, 1e-9), report.rss_mb[-1][1])
-                    if writer:
-                        writer.write(line)
+                    failed = writer.try_write(line) if writer else None
+                    if failed:  # the robots stop softly; the run ends with that fault
+                        control.faults.setdefault("telemetry", failed)
+                        control.request(HOLD, failed)
                     if show:
                         print("\r" + _status(line)[:200], end="", file=sys.stderr, flush=True)
         except BaseException:
@@ -373,10 +381,10 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
             report.delays_s = list(compute.delays)
             report.latency = list(log.window_parts)
             report.onsets = list(log.onsets)
-            report.feeds = {n: f.stats.as_dict() for n, f in feeds.items()}
-            report.warnings = sorted({w for st in buses.streamers for w in st.result.warnings})
+            report.feeds = buses.final_feeds or {n: f.stats.as_dict() for n, f in feeds.items()}
+            report.warnings = buses.warnings
             if writer:
-                writer.write({"type": "summary", "wall_s": round(report.wall_s, 2),
+                writer.try_write({"type": "summary", "wall_s": round(report.wall_s, 2),
                               "cpu_cores": round(report.cpu_cores, 3), "steps": report.steps,
                               "latency_ms": summary(report.latency), "feeds": report.feeds,
                               "rss_mb": report.rss_mb[-1][1], "stop_reason": report.stop_reason,
@@ -399,12 +407,10 @@ def _telemetry(buses: LiveBuses, feeds, compute: _Compute, recent: list[LatencyP
            "latency_ms": lat.get("total"), "latency_parts_ms": {k: v["p50"] for k, v in lat.items()
                                                                 if k != "total"},
            "robots": {}}
-    for st in buses.streamers:
-        w = st.stats.window(max(0, len(st.stats.starts) - int(1.0 / st.settings.dt)))
-        f = feeds[st.name]
-        starving = f.starving
-        out["robots"][st.name] = {"rate_hz": w.get("rate_hz"), "jitter_p99_ms": w.get("jitter_p99_ms"),
-                                  "queue": f.depth, "idle": starving, **f.stats.as_dict()}
+    for name, w in buses.recent().items():
+        f = feeds[name]
+        out["robots"][name] = {"rate_hz": w.get("rate_hz"), "jitter_p99_ms": w.get("jitter_p99_ms"),
+                               "queue": f.depth, "idle": f.starving, **f.stats.as_dict()}
     return out
 
 

@@ -1,0 +1,130 @@
+"""A robot's MJCF: confined to the robot's folder, and checked once, when the robot loads.
+
+`resolve_mjcf` refuses an `mjcf` path that leaves the folder of robot.toml (absolute, `..`,
+or a symlink pointing out). `check_mjcf` then reads the file once: a plain XML pass refuses
+files it references outside the folder (`<include>`, meshes, textures, `meshdir`, ...), and
+MuJoCo parses and compiles it; the robot.toml joints must be the MJCF's hinge joints and the
+MJCF must declare no actuators. Every problem is one line. The parsed model is cached, and
+`mjcf_spec` hands the simulator a fresh copy, so the file is not parsed again.
+"""
+
+from __future__ import annotations
+
+import os
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+from dyadbot.errors import RobotDescriptionError
+from dyadbot.mujoco_env import import_mujoco
+
+MAX_MJCF_BYTES = 16 * 2**20  # one MJCF (or included) file
+MAX_INCLUDE_DEPTH = 8
+FILE_ATTRIBUTES = ("file", "meshdir", "texturedir", "assetdir")
+
+_specs: dict[tuple, object] = {}  # (path, mtime_ns, size) → pristine MjSpec
+_checked: set[tuple] = set()  # (path, mtime_ns, size, root, joints) that passed check_mjcf
+
+
+def resolve_mjcf(folder: Path, value: str) -> Path:
+    """The MJCF file named by robot.toml's `mjcf`, which must lie inside `folder`."""
+    root = folder.resolve()
+    p = Path(value)
+    if p.is_absolute() or value.startswith("~"):
+        raise RobotDescriptionError(f"'mjcf' = {value!r} is absolute; give a path relative to "
+                                    "robot.toml, inside the robot's folder")
+    full = (root / p).resolve()
+    if not full.is_relative_to(root):
+        raise RobotDescriptionError(f"'mjcf' = {value!r} leads out of the robot's folder {root}; "
+                                    "keep the MJCF inside the folder of robot.toml")
+    if full.suffix.lower() != ".xml":
+        raise RobotDescriptionError(f"'mjcf' = {value!r}: an MJCF file name ends in .xml")
+    if not full.is_file():
+        raise RobotDescriptionError(f"MJCF file {full} not found; 'mjcf' is relative to robot.toml")
+    return full
+
+
+def check_mjcf(mjcf: Path, root: Path, joint_names: tuple[str, ...]) -> None:
+    """The checks listed in the module docstring; each failure is one RobotDescriptionError."""
+    st = mjcf.stat()
+    key = (str(mjcf), st.st_mtime_ns, st.st_size, str(root), tuple(joint_names))
+    if key in _checked:
+        return
+    _scan_xml(mjcf, root.resolve(), 0)
+    spec = _parsed(mjcf)
+    mujoco = import_mujoco()
+    joints = {j.name: j for j in spec.joints}
+    missing = [n for n in joint_names if n not in joints]
+    extra = sorted(set(joints) - set(joint_names))
+    if missing or extra:
+        parts = ([f"robot.toml joints missing from the MJCF: {', '.join(missing)}"] if missing else []) + (
+            [f"MJCF joints without a robot.toml entry: {', '.join(extra)}"] if extra else [])
+        raise RobotDescriptionError(f"{mjcf}: {'; '.join(parts)}; make the joint names agree")
+    bad = [n for n in joint_names if joints[n].type != mujoco.mjtJoint.mjJNT_HINGE]
+    if bad:
+        raise RobotDescriptionError(f"{mjcf}: joint(s) {', '.join(bad)} must be hinges")
+    if spec.actuators:
+        raise RobotDescriptionError(
+            f"{mjcf}: the MJCF declares actuators; remove them, they are built from robot.toml")
+    _checked.add(key)
+
+
+def mjcf_spec(mjcf: Path):
+    """A fresh `mujoco.MjSpec` of an MJCF that `check_mjcf` accepted (parsed once, copied)."""
+    return _parsed(mjcf).copy()
+
+
+def _parsed(mjcf: Path):
+    st = mjcf.stat()
+    key = (str(mjcf), st.st_mtime_ns, st.st_size)
+    if key not in _specs:
+        mujoco = import_mujoco()
+        try:
+            spec = mujoco.MjSpec.from_file(str(mjcf))
+            spec.copy().compile()
+        except Exception as e:  # noqa: BLE001 - MuJoCo raises ValueError with the parser's text
+            raise RobotDescriptionError(f"{mjcf}: invalid MJCF ({condense(e)}); fix the file") from None
+        _specs[key] = spec
+    return _specs[key]
+
+
+def _scan_xml(path: Path, root: Path, depth: int) -> None:
+    """XML well-formed, and every file it references inside `root`; follows <include>."""
+    if path.stat().st_size > MAX_MJCF_BYTES:
+        raise RobotDescriptionError(f"{path}: MJCF file is larger than {MAX_MJCF_BYTES // 2**20} MiB")
+    try:
+        tree = ET.parse(path)
+    except ET.ParseError as e:
+        raise RobotDescriptionError(f"{path}: not valid XML ({e}); fix the MJCF") from None
+    for element in tree.iter():
+        for attr in FILE_ATTRIBUTES:
+            value = element.get(attr)
+            if value is None:
+                continue
+            if _escapes(value):
+                raise RobotDescriptionError(
+                    f"{path}: <{element.tag} {attr}={value!r}> points outside the robot's folder "
+                    f"{root}; keep every file the MJCF uses inside that folder")
+            if element.tag == "include" and attr == "file":
+                if depth >= MAX_INCLUDE_DEPTH:
+                    raise RobotDescriptionError(f"{path}: <include> nests deeper than {MAX_INCLUDE_DEPTH}")
+                target = (path.parent / value).resolve()
+                if not target.is_relative_to(root):
+                    raise RobotDescriptionError(f"{path}: <include file={value!r}> leads out of {root}")
+                if target.is_file():
+                    _scan_xml(target, root, depth + 1)
+            elif attr == "file":
+                target = (path.parent / value).resolve()
+                if target.exists() and not target.is_relative_to(root):
+                    raise RobotDescriptionError(f"{path}: <{element.tag} file={value!r}> leads out of {root}")
+
+
+def _escapes(value: str) -> bool:
+    p = Path(value)
+    return p.is_absolute() or value.startswith("~") or ".." in Path(os.path.normpath(value)).parts \
+        or ".." in p.parts
+
+
+def condense(e: BaseException, limit: int = 240) -> str:
+    """MuJoCo's multi-line message as one line."""
+    lines = [" ".join(line.split()) for line in str(e).splitlines()]
+    return "; ".join(x for x in lines if x)[:limit] or type(e).__name__
