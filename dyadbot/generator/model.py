@@ -263,10 +263,17 @@ def _probe_reach(model: GeneratorModel, stream: str, n: int = 64) -> int:
     # int8 graphs quantise activations per call, so every frame moves a little: count only
     # frames that move clearly more than that noise
     quantised = model.manifest.graphs[name].get("quantization", "none") != "none"
-    changed = np.flatnonzero(d > (max(2 * np.median(d), 0.05 * d.max()) if quantised else 0))
-    if changed.size == 0:
-        return 1
+    above = d > (max(2 * np.median(d), 0.05 * d.max()) if quantised else 0)
     w = model.window
-    centre = (n // 2) * w
-    frames = max(centre - changed.min(), changed.max() - (centre + w - 1))
-    return int(-(-frames // w)) + 1
+    moved = above.reshape(n, w).any(axis=1)  # per code
+    if not moved.any():
+        return 1
+    # the reach is the run of moved codes around the changed one: with int8 graphs the
+    # activation scales of the whole call shift too, which moves far frames a little (up to
+    # 7 % of the change on one shipped decoder), but never as a run joined to the centre
+    lo = hi = n // 2
+    while lo > 0 and moved[lo - 1]:
+        lo -= 1
+    while hi < n - 1 and moved[hi + 1]:
+        hi += 1
+    return max(n // 2 - lo, hi - n // 2) + 1
