@@ -45,9 +45,9 @@ from types import MappingProxyType
 
 import numpy as np
 from scipy.signal import find_peaks, welch
-from scipy.spatial.transform import Rotation
 
 from dyadbot import smplx_layout as L
+from dyadbot.corpus.calibration import head_angles
 from dyadbot.errors import InputError
 
 
@@ -68,7 +68,6 @@ STROKE_HEIGHT = 2.0  # rad/s, summed over the four joints
 STROKE_PROMINENCE = 2.0  # rad/s
 STROKE_SPACING = 0.3  # seconds between strokes, at least
 NOD_PROMINENCE = math.radians(3.0)
-HEAD_CHAIN = L.chain_between("pelvis", "head")  # spine1, spine2, spine3, neck, head
 HEAD_BANDS: tuple[tuple[str, float, float], ...] = (
     ("0-0.5 Hz", 0.0, 0.5), ("0.5-2 Hz", 0.5, 2.0), ("2-4 Hz", 2.0, 4.0), (">4 Hz", 4.0, math.inf),
 )
@@ -174,19 +173,6 @@ def _runs(flags: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1).tolist(), np.flatnonzero(edges == -1).tolist(), strict=True))
 
 
-def _head_pitch_yaw(rv: np.ndarray) -> np.ndarray:
-    """(T, 55, 3) rotvecs → (2, T) head pitch (down +) and yaw (to the left +) relative to the pelvis."""
-    T = rv.shape[0]
-    local = Rotation.from_rotvec(rv[:, HEAD_CHAIN].reshape(-1, 3)).as_matrix().reshape(T, len(HEAD_CHAIN), 3, 3)
-    rel = local[:, 0]
-    for k in range(1, len(HEAD_CHAIN)):
-        rel = rel @ local[:, k]
-    fwd = rel @ L.FORWARD
-    pitch = -np.arcsin(np.clip(fwd[:, 1], -1.0, 1.0))
-    yaw = np.arctan2(fwd[:, 0], fwd[:, 2])
-    return np.stack([pitch, yaw])
-
-
 def _band_energy(signals: np.ndarray, fps: float) -> np.ndarray:
     """Power of (2, n) signals in each of `HEAD_BANDS`, times the run's duration (rad² s)."""
     n = signals.shape[1]
@@ -233,7 +219,8 @@ class _Features:
         rv = L.as_joint_rotvecs(poses)
         d = np.diff(rv, axis=0)
         speed = np.sqrt(np.einsum("tjk,tjk->tj", d, d)) * fps
-        return cls(poses, fps, speed, speed[:, STROKE_JOINTS].sum(axis=1), _head_pitch_yaw(rv))
+        return cls(poses, fps, speed, speed[:, STROKE_JOINTS].sum(axis=1),
+                   head_angles(poses)[:, :2].T)
 
 
 # --- pooling ----------------------------------------------------------------------------------
