@@ -42,7 +42,8 @@ def _settings(args, model):
 
     sampling = SamplingSettings(float(args.temperature), int(args.top_k), int(args.seed))
     style = style_vector(model, args.style_from) if args.style_from else None
-    return GenerationSettings(sampling=sampling, style=style)
+    return GenerationSettings(sampling=sampling, style=style,
+                              variance=not getattr(args, "no_variance", False))
 
 
 def _conversation(args):
@@ -189,6 +190,44 @@ def _turn_summary(motion) -> str:
     return f"turns: {len(swaps)} changes of speaker, at " + ", ".join(f"{t:.1f}" for t in swaps) + " s"
 
 
+def cmd_variance(args) -> int:
+    import os
+
+    from dyadbot.generator import GenerationSettings, SamplingSettings, load_model
+    from dyadbot.generator.calibrate import calibrate
+    from dyadbot.generator.variance import describe
+    from dyadbot.training.manifest import MANIFEST_FILE, Manifest
+
+    root = Path(args.model)
+    if not (args.remove or args.data):
+        raise InputError("give --data CORPUS (clips the model was not trained on) or --remove")
+    if args.cap < 1:
+        raise InputError(f"--cap must be >= 1, got {args.cap:g}")
+    if args.clips is not None and args.clips < 1:
+        raise InputError(f"--clips must be >= 1, got {args.clips}")
+    model = load_model(root)  # refuses a folder that is not a usable model
+    if not os.access(root / MANIFEST_FILE, os.W_OK) or not os.access(root, os.W_OK):
+        raise InputError(f"{root / MANIFEST_FILE}: not writable; copy the model folder first")
+    manifest = Manifest.load(root)
+    if args.remove:
+        manifest.variance = None
+        manifest.save(root)
+        print(f"removed the variance gains from {root / MANIFEST_FILE}")
+        return 0
+
+    def progress(name: str) -> None:
+        if not args.quiet:
+            print(f"generated {name}", file=sys.stderr)
+
+    settings = GenerationSettings(SamplingSettings(1.0, 0, int(args.seed)))
+    manifest.variance = calibrate(model, args.data, args.cap, args.clips, settings, progress)
+    manifest.save(root)
+    for line in describe(manifest.variance):
+        print(line)
+    print(f"wrote the variance gains of {manifest.variance['source']} into {root / MANIFEST_FILE}")
+    return 0
+
+
 # --- registration --------------------------------------------------------------------------
 
 def _generation_args(p) -> None:
@@ -207,6 +246,9 @@ def _generation_args(p) -> None:
     p.add_argument("--stereo-as-two", action="store_true",
                    help="read a stereo file as A = left, B = right even when both channels carry "
                         "the same voice")
+    p.add_argument("--no-variance", action="store_true",
+                   help="the decoders' own output, without the model's calibrated variance gains "
+                        "(see `dyadbot variance`)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -233,6 +275,19 @@ def register(sub) -> None:
                    help="stream to hardware after a passing check, e.g. desk-dxl=/dev/ttyUSB0 "
                         "(repeatable)")
     p.add_argument("--force", action="store_true", help="drive hardware even when the check fails")
+
+    p = command(sub, "variance", "Measure a model's variance gains on clips with known motion and "
+                "store them in its manifest (docs/generator.md, \"Variance restoration\").",
+                "dyadbot variance my_model --data calib_corpus", cmd_variance)
+    p.add_argument("model", metavar="MODEL", help="model folder made by `dyadbot export`")
+    p.add_argument("--data", help="two-person corpus the model was not trained on "
+                                  "(e.g. `dyadbot corpus synth --seed 2000 --hours 0.1`)")
+    p.add_argument("--clips", type=int, help="use at most this many clips (default all)")
+    p.add_argument("--cap", type=float, default=4.0,
+                   help="largest gain of any feature column (default 4; gains are >= 1)")
+    p.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    p.add_argument("--remove", action="store_true", help="remove the model's variance gains")
+    p.add_argument("--quiet", action="store_true", help="no per-clip lines")
 
     p = command(sub, "demo", "Run the bundled example conversation: generated motion on both robots, "
                 "to video.", "dyadbot demo -o demo_out", cmd_demo)

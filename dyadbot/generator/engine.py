@@ -26,7 +26,7 @@ import numpy as np
 from dyadbot.blas_threads import capped
 from dyadbot.generator.buffers import FrameBuffer
 from dyadbot.generator.chain import ChainSampler
-from dyadbot.generator.model import GeneratorModel
+from dyadbot.generator.model import GeneratorModel, part_spans
 from dyadbot.generator.roles import RoleTracker, step_flags
 from dyadbot.generator.sampling import SamplingSettings
 from dyadbot.generator.smoothing import WindowSmoother
@@ -56,6 +56,9 @@ class GenerationSettings:
     # Gaussian smoothing of the body and hands, in frames (0: off; None: the engine's own
     # default, `Engine.SMOOTH_SIGMA`); frames wait ceil(2·sigma) more (generator.smoothing)
     smooth_sigma: float | None = None
+    # scale body and hand motion by the model's calibrated variance gains, if it has them
+    # (generator.variance; `dyadbot variance`); False: the decoders' own output
+    variance: bool = True
 
 
 @dataclass(frozen=True)
@@ -116,11 +119,9 @@ class Engine:
         self.progress = progress
         width = model.stats.mean.size
         dims = model.stream_dims
-        self.spans = {"body": (0, dims["speaker_body"]),
-                      "hands": (dims["speaker_body"], dims["speaker_body"] + dims["speaker_hands"])}
-        end = self.spans["hands"][1]
-        self.spans["face"] = (end, end + dims["listener_face"])
+        self.spans = part_spans(dims)
         self.width = self.spans["face"][1]
+        self.variance = model.variance if self.s.variance else None
         self.feats = [FrameBuffer((width,)) for _ in range(2)]
         self.flags = FrameBuffer((2,), bool)
         self.final = [FrameBuffer((self.width,)) for _ in range(2)]
@@ -170,7 +171,8 @@ class Engine:
 
     def _smoothed(self, windows: list[MotionWindow], final: bool) -> list[MotionWindow]:
         for w in windows:
-            self.smoother.push(w.features, w.speaking, w.speaker)
+            f = w.features if self.variance is None else self.variance.apply(w.features, w.speaker)
+            self.smoother.push(f, w.speaking, w.speaker)
         out = self.smoother.take(final)
         return [] if out is None else [MotionWindow(*out)]
 

@@ -20,6 +20,7 @@ from dyadbot.audio import FeatureConfig, FeatureStats
 from dyadbot.errors import InputError
 from dyadbot.generator.columns import feature_columns
 from dyadbot.generator.errors import ModelDirError
+from dyadbot.generator.variance import VarianceGain, from_manifest
 from dyadbot.training.manifest import MANIFEST_FILE, Manifest
 from dyadbot.training.parts import TOKEN_ORDER
 
@@ -90,6 +91,7 @@ class GeneratorModel:
     fps: float
     n_expr: int
     threads: int = 1  # onnxruntime threads, and the BLAS cap during generation calls
+    variance: VarianceGain | None = None  # calibrated gains (`dyadbot variance`), or none
 
     def graph(self, name: str):
         return self.sessions[name]
@@ -192,7 +194,19 @@ def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel
                            dims, {}, face_reach + 1, tuple(m.face.get("identities", [])),
                            int(m.window), float(m.fps), int(m.n_expr), int(threads))
     model.decoder_reach.update({s: _probe_reach(model, s) for s in TOKEN_ORDER})
+    spans = part_spans(dims)
+    try:
+        model.variance = from_manifest(m.variance, spans, spans["face"][1], where)
+    except InputError as e:
+        raise ModelDirError(str(e)) from None
     return model
+
+
+def part_spans(dims: dict[str, int]) -> dict[str, tuple[int, int]]:
+    """Columns of body, hands and face in the engine's per-person feature row."""
+    body, hands, face = dims["speaker_body"], dims["speaker_hands"], dims["listener_face"]
+    return {"body": (0, body), "hands": (body, body + hands),
+            "face": (body + hands, body + hands + face)}
 
 
 def _chain_spec(t: dict) -> ChainSpec:

@@ -12,6 +12,8 @@ Keys (format "dyadbot.model/1"):
     feature_config   dyadbot.audio.FeatureConfig.to_dict()
     feature_normalisation  dyadbot.audio.FeatureStats.to_dict() (or null without audio models)
     training         {checkpoints: {name: {step, kind, source}}, data: {...}, metrics: {...}}
+    variance         {source, clips, cap, frames, report, streams: {stream: {centre, gain}}}
+                     or absent: written by `dyadbot variance` (dyadbot.generator.variance)
 Torch-free: the onnxruntime runtime reads it with `Manifest.load`.
 """
 
@@ -45,6 +47,7 @@ class Manifest:
     transformer: dict | None = None
     training: dict = field(default_factory=dict)
     created_with: str = ""
+    variance: dict | None = None
 
     def to_dict(self) -> dict:
         d = {"format": FORMAT, "format_version": FORMAT_VERSION, "created_with": self.created_with,
@@ -57,6 +60,8 @@ class Manifest:
             d["face"] = self.face
         if self.transformer is not None:
             d["transformer"] = self.transformer
+        if self.variance is not None:
+            d["variance"] = self.variance
         return d
 
     @classmethod
@@ -71,7 +76,7 @@ class Manifest:
                     {str(k): int(v) for k, v in d["codebook_sizes"].items()}, dict(d["streams"]),
                     dict(d["graphs"]), d.get("feature_config"), d.get("feature_normalisation"),
                     d.get("face"), d.get("transformer"), dict(d.get("training", {})),
-                    str(d.get("created_with", "")))
+                    str(d.get("created_with", "")), d.get("variance"))
             for name, g in m.graphs.items():
                 if not isinstance(g, dict) or "file" not in g:
                     raise ValueError(f"graph {name!r} names no file")
