@@ -195,6 +195,19 @@ def test_fingers_curl_together_as_real_hands_do(corpus):
 
 
 @needs_espeak
+def test_the_wrist_turns_with_the_forearm_as_real_arms_do(corpus):
+    """The wrist's x rotation (the forearm's turn) follows the elbow's, as on BEAT2 (wrist x
+    1.03-1.13x the elbow's, correlation 0.85): drawn on its own, the body tokenizer could not
+    keep the wrists (docs/decisions.md 15)."""
+    poses = np.concatenate([m.poses[p] for _, m, _ in _clips(corpus) for p in (0, 1)])
+    for side in ("left", "right"):
+        elbow = poses[:, L.pose_columns([L.joint_index(f"{side}_elbow")])][:, 0]
+        wrist = poses[:, L.pose_columns([L.joint_index(f"{side}_wrist")])][:, 0]
+        assert np.corrcoef(elbow, wrist)[0, 1] > 0.7, side
+        assert 0.8 < wrist.std() / elbow.std() < 1.5, side
+
+
+@needs_espeak
 def _holds_floor(events, person: int, t: float) -> bool:
     starts = [e.time for e in events if e.kind == "turn_start" and e.person == person]
     ends = [e.time for e in events if e.kind == "turn_end" and e.person == person]

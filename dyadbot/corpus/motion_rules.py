@@ -57,8 +57,15 @@ class MotionParams:
     unit_open: tuple[float, float] = (-0.1, 0.25)  # shoulder opening (rad)
     unit_elbow: tuple[float, float] = (0.45, 1.05)  # extra elbow bend (rad)
     unit_swing: float = 0.15  # shoulder swing about the vertical, uniform ± this (rad)
-    unit_wrist: tuple[float, float, float] = (0.5, 0.15, 0.15)  # wrist posture, uniform ± (rad)
-    wrist_drift: tuple[float, float, float] = (2.5, 1.0, 1.0)  # × unit_drift: flexion leads
+    # the forearm turns (pronation/supination) per unit, uniform ± this (rad), shared by the
+    # elbow's and the wrist's x axes: on BEAT2 2_scott_0_1_1 the wrist's x rotation is
+    # 1.03-1.13 × the elbow's (correlation 0.85; shoulders, elbows and collars predict it
+    # with R² 0.95-0.98), where drawing the wrist on its own gave R² 0.05-0.1 and a wrist
+    # the body tokenizer could not keep (0.27 of its range)
+    unit_twist: float = 0.6
+    forearm_wrist: float = 1.1  # wrist x turn per radian of elbow x turn
+    unit_wrist: tuple[float, float] = (0.15, 0.15)  # wrist side bend, deviation: uniform ± (rad)
+    wrist_drift: tuple[float, float, float] = (1.0, 1.0, 1.0)  # wrist's own drift, × unit_drift
     unit_drift: float = 0.07  # arm drift while holding (std, rad), smoothed by drift_sigma
     drift_sigma: float = 0.1
     hand_drift: float = 0.15  # finger curl drift while holding (std, rad) ...
@@ -269,7 +276,9 @@ def _add_unit(arm: dict[str, np.ndarray], t: np.ndarray, a: float, b: float, emo
     opening = rng.uniform(*p.unit_open) + (0.15 if emotion == "happy" else 0.0)
     bend = rng.uniform(*p.unit_elbow)
     swing = rng.uniform(-p.unit_swing, p.unit_swing)
-    wrist = rng.uniform(-1.0, 1.0, 3) * np.asarray(p.unit_wrist)
+    u = rng.uniform(-1.0, 1.0, 3)  # forearm twist, wrist side bend, wrist deviation
+    twist = u[0] * p.unit_twist
+    wrist = np.array([p.forearm_wrist * twist, *(u[1:] * np.asarray(p.unit_wrist))])
     mix = finger_mix(p.finger_coupling)
     shape = mix @ rng.normal(0.0, p.hand_shape, len(_FINGERS))
     thumb = rng.normal(0.0, p.thumb_shape, 3)
@@ -286,11 +295,12 @@ def _add_unit(arm: dict[str, np.ndarray], t: np.ndarray, a: float, b: float, emo
     drift = noise(9, p.drift_sigma, p.unit_drift)
     drift[:, 3:6] *= 1.8  # the forearm moves more than the upper arm
     drift[:, 6:9] *= np.asarray(p.wrist_drift)[None, :]
+    drift[:, 6] += p.forearm_wrist * drift[:, 3]  # the wrist turns with the forearm
     collar = noise(3, p.drift_sigma, p.collar_drift)
     fingers = noise(len(_FINGERS), p.hand_sigma, p.hand_drift) @ mix.T
     arm["shoulder"][lo:hi] += h * (_mirror((-fwd, swing, opening), side)[None, :] + drift[:, 0:3])
     arm["collar"][lo:hi] += h * collar
-    arm["elbow"][lo:hi] += h * (_mirror((0.0, -bend, 0.0), side)[None, :] + drift[:, 3:6])
+    arm["elbow"][lo:hi] += h * (_mirror((twist, -bend, 0.0), side)[None, :] + drift[:, 3:6])
     arm["wrist"][lo:hi] += h * (_mirror(tuple(wrist), side)[None, :] + drift[:, 6:9])
     arm["curl"][lo:hi] += h * (shape[None, :] + fingers)
     arm["thumb"][lo:hi] += h * thumb[None, :]
