@@ -11,6 +11,7 @@ trained on (a corpus of another seed); calibrating on the evaluation set would f
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 from collections.abc import Callable
 from pathlib import Path
@@ -59,6 +60,15 @@ def calibrate(model: GeneratorModel, data: str | os.PathLike, cap: float = DEFAU
         if progress:
             progress(clip.name)
     s = settings.sampling
-    source = (f"{len(clips)} clip(s) of {root} (seed {s.seed}, temperature "
-              f"{s.temperature:g}, top-k {s.top_k})")
+    source = (f"{len(clips)} clip(s) of {_corpus_name(root)} (sampling seed {s.seed}, "
+              f"temperature {s.temperature:g}, top-k {s.top_k})")
     return meter.section(cap, source, len(clips))
+
+
+def _corpus_name(root: Path) -> str:
+    """'synthetic corpus seed S (H h)' from corpus.json, else the folder's name."""
+    try:
+        info = json.loads((root / "corpus.json").read_text(encoding="utf-8"))
+        return f"the synthetic corpus of seed {int(info['seed'])} ({float(info['hours']):g} h)"
+    except (OSError, ValueError, KeyError, TypeError):
+        return f"folder {root.name}"
