@@ -222,3 +222,18 @@ def test_generate_prints_the_note_and_b_listens(capsys, tmp_path, voices):
     assert main(["generate", str(wav), "-o", str(out), "--quiet", "--stereo-as-two"]) == 0
     stdout, stderr = capsys.readouterr()
     assert "same voice" not in stderr and "(stereo)" in stdout
+
+
+def test_live_file_source_plays_a_same_voice_file_as_one_voice(tmp_path, voices):
+    """`dyadbot live --input-file` reads files like `dyadbot generate`: one voice saved as
+    stereo is one channel (A talks, B listens) with a note; two voices stay two channels."""
+    from dyadbot.live.file_source import FileSource
+
+    a, b, rate = voices
+    with pytest.warns(UserWarning, match="same voice"):
+        src = FileSource(_write(tmp_path / "dup.wav", a, 0.5 * a, rate))
+    assert src.channels == 1
+    kept = FileSource(_write(tmp_path / "dup2.wav", a, a, rate), merge_same_voice=False)
+    assert kept.channels == 2
+    two = FileSource(_write(tmp_path / "two.wav", a, b, rate))
+    assert two.channels == 2

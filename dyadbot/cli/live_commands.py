@@ -64,7 +64,8 @@ def _source(args):
     if args.input_file:
         from dyadbot.live.file_source import FileSource
 
-        return FileSource(args.input_file, block_s=block_s)
+        return FileSource(args.input_file, block_s=block_s,
+                          merge_same_voice=not args.stereo_as_two)
     from dyadbot.live.devices import find_device, input_devices
     from dyadbot.live.microphone import MicrophoneSource
 
@@ -172,6 +173,9 @@ def register(sub) -> None:
     p.add_argument("--view", action="store_true", help="MuJoCo's viewer (needs a display)")
     p.add_argument("--input-file", help="play a recording at real-time pace instead of microphones "
                                         "(stereo: A left, B right; mono: A talks, B listens)")
+    p.add_argument("--stereo-as-two", action="store_true",
+                   help="with --input-file: A = left, B = right even when both channels carry the "
+                        "same voice")
     p.add_argument("--device", action="append", metavar="MIC",
                    help="input device by index or part of its name (twice: one per person)")
     p.add_argument("--channels", help="1-based channel of A,B on the device (default 1,2; with two "

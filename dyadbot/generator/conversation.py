@@ -104,7 +104,7 @@ def load_conversation(audio: str | os.PathLike | Sequence[str | os.PathLike],
                 mono = merge_channels(*signals, r, lag)
                 signals = (mono, mono)
                 kind = "same-voice stereo + turns" if turns else "same-voice stereo, one speaker"
-                note = _same_voice_note(paths[0], r, lag / sr, turns is not None)
+                note = same_voice_note(paths[0], r, lag / sr, turns is not None)
         else:
             mono = resample(data[0], rate, sr)
             signals = (mono, mono)
@@ -163,7 +163,7 @@ def merge_channels(a: np.ndarray, b: np.ndarray, r: float, lag: int) -> np.ndarr
     return (0.5 * (a + b)).astype(np.float32)
 
 
-def _same_voice_note(path: Path, r: float, lag_s: float, has_turns: bool) -> str:
+def same_voice_note(path: Path, r: float, lag_s: float, has_turns: bool) -> str:
     """The one line telling the user that a stereo file was read as one voice."""
     how = f"correlation {abs(r):.3f}"
     if r < 0:
