@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "dyadbot.cli.replay_commands",
     "dyadbot.cli.bus_commands",
     "dyadbot.cli.corpus_commands",
+    "dyadbot.cli.data_commands",
     "dyadbot.cli.train_commands",
     "dyadbot.cli.generate_commands",
     "dyadbot.cli.evaluate_commands",
