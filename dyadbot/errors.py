@@ -23,3 +23,12 @@ class TrajectoryFormatError(InputError):
 
 class RobotDescriptionError(InputError):
     """A robot.toml or its MJCF is missing or invalid, or a robot name is unknown."""
+
+
+class RobotExtraMissing(RobotDescriptionError):
+    """A robot needs an optional extra of dyadbot (`pip install 'dyadbot[EXTRA]'`) that is
+    not installed; the message is one line naming the robot and the command."""
+
+
+class KinematicsError(RobotDescriptionError):
+    """A robot.toml's `[kinematics]` names a stage that does not exist or cannot start."""

@@ -20,12 +20,16 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from dyadbot.errors import RobotDescriptionError
+from dyadbot.errors import RobotDescriptionError, RobotExtraMissing
+from dyadbot.kinematics.stage import KinematicsSpec
 from dyadbot.robot_joints import parse_joint_list
+from dyadbot.robot_kinematics import build_kinematics, parse_kinematics
 from dyadbot.robot_mjcf import check_mjcf, resolve_mjcf
 from dyadbot.robot_names import is_robot_name, looks_like_path, name_problem
-from dyadbot.robot_rules import RetargetRule, parse_rule
+from dyadbot.robot_package import check_extra, is_package_path, resolve_package_file
+from dyadbot.robot_rules import KinematicsRule, RetargetRule, parse_rule
 from dyadbot.robot_servo import check_servo
+from dyadbot.robot_table import Table as _Table
 
 SHIPPED_DIR = Path(__file__).parent / "robots"
 PROTOCOLS = ("dynamixel2", "feetech_sts")
@@ -51,6 +55,18 @@ class ServoSpec:
     position_gain: float  # N·m/rad, stiffness of the position loop
     armature: float  # kg·m², reflected rotor inertia
     ticks_per_rev: int
+    frictionloss: float | None = None  # N·m, dry friction of the gearbox (None: the MJCF's)
+
+
+@dataclass(frozen=True)
+class PassiveDynamics:
+    """robot.toml's optional `[passive]`: values that replace the MJCF's for every passive
+    joint (None keeps the MJCF's), for a vendor MJCF whose passive joints carry a motor's
+    friction (SI units, per degree of freedom)."""
+
+    damping: float | None = None  # N·m·s/rad
+    frictionloss: float | None = None  # N·m
+    armature: float | None = None  # kg·m²
 
 
 @dataclass(frozen=True)
@@ -104,10 +120,27 @@ class RobotDescription:
     path: Path | None = None
     unused_joints: tuple[str, ...] = ()  # MJCF joints held still (removed in the simulator)
     passive_joints: tuple[str, ...] = ()  # MJCF joints that move freely, without an actuator
+    mjcf_root: Path | None = None  # every file the MJCF uses is inside it (default: robot.toml's folder)
+    remove_mjcf_actuators: bool = False  # the MJCF's own actuators are deleted in the simulator
+    extra: str | None = None  # the dyadbot extra that installs what the robot needs
+    kinematics: KinematicsSpec | None = None  # a stage driving some servos from task-space targets
+    passive: PassiveDynamics = field(default_factory=PassiveDynamics)
 
     @property
     def joint_names(self) -> tuple[str, ...]:
         return tuple(j.name for j in self.joints)
+
+    @property
+    def mjcf_folder(self) -> Path:
+        """The folder every file of the MJCF must stay in."""
+        if self.mjcf_root is not None:
+            return self.mjcf_root
+        return self.path.parent if self.path else self.mjcf.parent
+
+    @property
+    def driven_joints(self) -> tuple[str, ...]:
+        """The servos the kinematics stage drives (none without one)."""
+        return self.kinematics.joint_names if self.kinematics else ()
 
     def joint(self, name: str) -> JointSpec:
         for j in self.joints:
@@ -179,45 +212,10 @@ def parse_robot_file(path: Path) -> RobotDescription:
         raise RobotDescriptionError(f"{path}: invalid TOML ({e})") from None
     try:
         return _parse(data, path)
+    except RobotExtraMissing:
+        raise  # one line naming the robot and the install command
     except RobotDescriptionError as e:
-        raise RobotDescriptionError(f"{path}: {e}") from None
-
-
-class _Table:
-    """Read typed fields from a TOML table, with errors naming the field and unknown keys."""
-
-    def __init__(self, data: object, where: str):
-        if not isinstance(data, dict):
-            raise RobotDescriptionError(f"{where} must be a table")
-        self.data, self.where, self.used = data, where, set()
-
-    def get(self, key: str, kind: type, default=...):
-        self.used.add(key)
-        if key not in self.data:
-            if default is ...:
-                raise RobotDescriptionError(f"{self.where}: missing '{key}'")
-            return default
-        v = self.data[key]
-        if kind is float and isinstance(v, int) and not isinstance(v, bool):
-            v = float(v)
-        if not isinstance(v, kind) or (kind in (int, float) and isinstance(v, bool)):
-            raise RobotDescriptionError(
-                f"{self.where}: '{key}' must be {kind.__name__}, got {type(v).__name__} {v!r}"
-            )
-        if kind is float and not math.isfinite(v):
-            raise RobotDescriptionError(f"{self.where}: '{key}' must be finite, got {v}")
-        return v
-
-    def positive(self, key: str, kind: type = float, default=...):
-        v = self.get(key, kind, default)
-        if v <= 0:
-            raise RobotDescriptionError(f"{self.where}: '{key}' must be > 0, got {v}")
-        return v
-
-    def done(self) -> None:
-        extra = sorted(set(self.data) - self.used)
-        if extra:
-            raise RobotDescriptionError(f"{self.where}: unknown key(s) {', '.join(extra)} (typo?)")
+        raise type(e)(f"{path}: {e}") from None  # the same kind (KinematicsError, ...), with the file
 
 
 def _parse(data: dict, path: Path) -> RobotDescription:
@@ -227,7 +225,13 @@ def _parse(data: dict, path: Path) -> RobotDescription:
         raise RobotDescriptionError(f"'name' = {name!r} is not a robot name: use letters, digits, "
                                     "'-' and '_' only (at most 64, no dots or slashes)")
     description = top.get("description", str, "")
-    mjcf = resolve_mjcf(path.parent, top.get("mjcf", str))
+    extra = check_extra(top.get("extra", str)) if "extra" in data else None
+    mjcf_value = top.get("mjcf", str)
+    if is_package_path(mjcf_value):
+        mjcf, mjcf_root = resolve_package_file(mjcf_value, name, extra)
+    else:
+        mjcf, mjcf_root = resolve_mjcf(path.parent, mjcf_value), path.parent
+    remove_actuators = top.get("remove_mjcf_actuators", bool, False)
     unused = parse_joint_list(top.get("unused_joints", list, []), "unused_joints")
     passive = parse_joint_list(top.get("passive_joints", list, []), "passive_joints")
 
@@ -249,8 +253,15 @@ def _parse(data: dict, path: Path) -> RobotDescription:
         stall_torque=s.positive("stall_torque"), no_load_speed=s.positive("no_load_speed"),
         position_gain=s.positive("position_gain"), armature=s.get("armature", float, 0.0),
         ticks_per_rev=s.positive("ticks_per_rev", int, 4096),
+        frictionloss=_non_negative(s, "frictionloss"),
     )
     s.done()
+
+    pt = _Table(top.get("passive", dict, {}), "[passive]")
+    passive_dynamics = PassiveDynamics(damping=_non_negative(pt, "damping"),
+                                       frictionloss=_non_negative(pt, "frictionloss"),
+                                       armature=_non_negative(pt, "armature"))
+    pt.done()
 
     r = _Table(top.get("retarget", dict, {}), "[retarget]")
     settings = RetargetSettings(soft_margin=r.get("soft_margin", float, 0.05),
@@ -259,6 +270,9 @@ def _parse(data: dict, path: Path) -> RobotDescription:
     if settings.soft_margin < 0:
         raise RobotDescriptionError(f"[retarget]: soft_margin must be >= 0 rad, got {settings.soft_margin}")
 
+    kin_table = (parse_kinematics(top.get("kinematics", dict), settings.soft_margin)
+                 if "kinematics" in data else None)
+    driven = set(kin_table.driven) if kin_table else set()
     raw_joints = top.get("joints", list)
     top.done()
     if not raw_joints:
@@ -268,17 +282,25 @@ def _parse(data: dict, path: Path) -> RobotDescription:
         j = _Table(raw, f"[[joints]] #{k + 1}")
         jname = j.get("name", str)
         j.where = f"joint {jname!r}"
+        if jname in driven:
+            for key in ("retarget", "rest"):
+                if key in raw:
+                    raise RobotDescriptionError(
+                        f"joint {jname!r} is driven by the kinematics stage {kin_table.stage_name!r}: "
+                        f"remove its '{key}' (the stage's [[kinematics.targets]] give rules and rest)")
+            rule: RetargetRule = KinematicsRule(kin_table.stage_name)
+        else:
+            rule = parse_rule(j.get("retarget", dict), f"joint {jname!r} retarget")
         spec = JointSpec(
             name=jname, id=j.get("id", int), lower=j.get("lower", float), upper=j.get("upper", float),
             max_velocity=j.positive("max_velocity"), max_acceleration=j.positive("max_acceleration"),
             zero_ticks=j.get("zero_ticks", int, servo.ticks_per_rev // 2),
-            direction=j.get("direction", int, 1), rest=j.get("rest", float, 0.0),
-            rule=parse_rule(j.get("retarget", dict), f"joint {jname!r} retarget"),
+            direction=j.get("direction", int, 1), rest=j.get("rest", float, 0.0), rule=rule,
         )
         j.done()
         if spec.lower >= spec.upper:
             raise RobotDescriptionError(f"joint {jname!r}: lower {spec.lower} must be below upper {spec.upper}")
-        if not spec.lower <= spec.rest <= spec.upper:
+        if jname not in driven and not spec.lower <= spec.rest <= spec.upper:
             raise RobotDescriptionError(f"joint {jname!r}: rest {spec.rest} is outside [{spec.lower}, {spec.upper}]")
         if spec.direction not in (1, -1):
             raise RobotDescriptionError(f"joint {jname!r}: direction must be 1 or -1")
@@ -292,7 +314,22 @@ def _parse(data: dict, path: Path) -> RobotDescription:
         joints.append(spec)
     if len({j.name for j in joints}) != len(joints):
         raise RobotDescriptionError("joint names repeat")
-    robot = RobotDescription(name, description, mjcf, bus, servo, tuple(joints), settings, path)
+    robot = RobotDescription(name, description, mjcf, bus, servo, tuple(joints), settings, path,
+                             mjcf_root=mjcf_root, remove_mjcf_actuators=remove_actuators, extra=extra,
+                             passive=passive_dynamics)
     check_servo(robot)
-    roles = check_mjcf(mjcf, path.parent, robot.joint_names, unused, passive)
-    return replace(robot, unused_joints=roles.unused, passive_joints=roles.passive)
+    roles = check_mjcf(mjcf, mjcf_root, robot.joint_names, unused, passive, remove_actuators)
+    robot = replace(robot, unused_joints=roles.unused, passive_joints=roles.passive)
+    if kin_table:  # last: creating the stage may import a vendor's package
+        kinematics, rests = build_kinematics(kin_table, robot.joints, settings.soft_margin, name, extra)
+        robot = replace(robot, kinematics=kinematics, joints=tuple(
+            replace(j, rest=rests[j.name]) if j.name in rests else j for j in robot.joints))
+    return robot
+
+
+def _non_negative(table: _Table, key: str) -> float | None:
+    """An optional number >= 0 (None when absent)."""
+    value = table.get(key, float, None)
+    if value is not None and value < 0:
+        raise RobotDescriptionError(f"{table.where}: '{key}' must be >= 0, got {value}")
+    return value

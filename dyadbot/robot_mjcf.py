@@ -5,9 +5,10 @@ or a symlink pointing out). `check_mjcf` then reads the file once: a plain XML p
 files it references outside the folder (`<include>`, meshes, textures, `meshdir`, ...), and
 MuJoCo parses and compiles it; every MJCF joint must be a robot.toml servo (a hinge) or be
 listed as unused or passive (`dyadbot.robot_joints`), the MJCF must still compile with the
-unused joints removed, and it must declare no actuators. Every problem is one line. The
-parsed model is cached, and `mjcf_spec` hands the simulator a fresh copy, so the file is not
-parsed again.
+unused joints removed, and it must declare no actuators — unless robot.toml says
+`remove_mjcf_actuators = true` (a vendor's MJCF used unedited), in which case the simulator
+deletes them and builds its own from robot.toml. Every problem is one line. The parsed model
+is cached, and `mjcf_spec` hands the simulator a fresh copy, so the file is not parsed again.
 """
 
 from __future__ import annotations
@@ -47,14 +48,16 @@ def resolve_mjcf(folder: Path, value: str) -> Path:
 
 
 def check_mjcf(mjcf: Path, root: Path, joint_names: tuple[str, ...], unused: tuple[str, ...] = (),
-               passive: tuple[str, ...] = ()) -> JointRoles:
+               passive: tuple[str, ...] = (), remove_actuators: bool = False) -> JointRoles:
     """The checks listed in the module docstring; each failure is one RobotDescriptionError.
 
     `joint_names` are robot.toml's servos; `unused` and `passive` the patterns of
-    `unused_joints` and `passive_joints`. Returns every joint's role."""
+    `unused_joints` and `passive_joints`; `root` the folder every file the MJCF uses must be
+    in. `remove_actuators` accepts an MJCF with actuators (the simulator deletes them).
+    Returns every joint's role."""
     st = mjcf.stat()
     key = (str(mjcf), st.st_mtime_ns, st.st_size, str(root), tuple(joint_names), tuple(unused),
-           tuple(passive))
+           tuple(passive), remove_actuators)
     if key in _checked:
         return _checked[key]
     _scan_xml(mjcf, root.resolve(), 0)
@@ -63,11 +66,12 @@ def check_mjcf(mjcf: Path, root: Path, joint_names: tuple[str, ...], unused: tup
         roles = assign_roles([j for j, _ in mjcf_joints(spec)], joint_names, unused, passive)
     except RobotDescriptionError as e:
         raise RobotDescriptionError(f"{mjcf}: {e}") from None
-    if spec.actuators:
+    if spec.actuators and not remove_actuators:
         raise RobotDescriptionError(
-            f"{mjcf}: the MJCF declares actuators; remove them, they are built from robot.toml")
+            f"{mjcf}: the MJCF declares actuators; remove them (they are built from robot.toml), "
+            "or set remove_mjcf_actuators = true in robot.toml to have dyadbot ignore them")
     if roles.unused:
-        trial = spec.copy()
+        trial = mjcf_spec(mjcf, remove_actuators)
         remove_joints(trial, roles.unused)
         try:
             trial.compile()
@@ -102,9 +106,14 @@ def remove_joints(spec, labels: tuple[str, ...]) -> None:
             spec.delete(joint)
 
 
-def mjcf_spec(mjcf: Path):
-    """A fresh `mujoco.MjSpec` of an MJCF that `check_mjcf` accepted (parsed once, copied)."""
-    return _parsed(mjcf).copy()
+def mjcf_spec(mjcf: Path, remove_actuators: bool = False):
+    """A fresh `mujoco.MjSpec` of an MJCF that `check_mjcf` accepted (parsed once, copied),
+    without the MJCF's own actuators when `remove_actuators`."""
+    spec = _parsed(mjcf).copy()
+    if remove_actuators:
+        for actuator in list(spec.actuators):
+            spec.delete(actuator)
+    return spec
 
 
 def _parsed(mjcf: Path):

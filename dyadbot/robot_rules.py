@@ -13,9 +13,12 @@ parent of its first joint, expressed in the SMPL-X body frame (y up, z forward, 
                {..., mode="angle", axis=[0,-1,0]}        → acos(d·axis)
     bend       the angle between a bone and itself after one joint's rotation:
                {rule="bend", joint="left_elbow", bone=[1,0,0]}   (0 = straight, ≥ 0)
-    linear     a linear map of the jaw opening and expression coefficients:
-               {rule="linear", jaw=1.0, expression={"0"=0.2}, cue={smile=0.5}}
+    linear     a linear map of the jaw opening, expression coefficients and speaking:
+               {rule="linear", jaw=1.0, expression={"0"=0.2}, cue={smile=0.5}, speaking=0.3}
     rest       holds the joint at its rest pose: {rule="rest"}
+
+A servo driven by a kinematics stage (robot.toml's `[kinematics]`) has no rule of its own;
+it carries `KinematicsRule`, and the stage's targets carry the rules.
 """
 
 from __future__ import annotations
@@ -63,6 +66,7 @@ class LinearRule:
     expression: tuple[tuple[int, float], ...] = ()
     scale: float = 1.0
     offset: float = 0.0
+    speaking: float = 0.0  # weight of the person's speaking flag (1 while they speak, else 0)
 
 
 @dataclass(frozen=True)
@@ -70,13 +74,20 @@ class RestRule:
     pass
 
 
-RetargetRule = EulerRule | DirectionRule | BendRule | LinearRule | RestRule
+@dataclass(frozen=True)
+class KinematicsRule:
+    """The servo is driven by the kinematics stage `stage`, not by a rule of its own."""
+
+    stage: str
+
+
+RetargetRule = EulerRule | DirectionRule | BendRule | LinearRule | RestRule | KinematicsRule
 
 _RULE_KEYS = {
     "euler": {"chain", "order", "component", "scale", "offset"},
     "direction": {"chain", "bone", "mode", "y", "x", "axis", "scale", "offset"},
     "bend": {"joint", "bone", "scale", "offset"},
-    "linear": {"jaw", "expression", "cue", "scale", "offset"},
+    "linear": {"jaw", "expression", "cue", "speaking", "scale", "offset"},
     "rest": set(),
 }
 
@@ -174,5 +185,6 @@ def parse_rule(d: dict, where: str) -> RetargetRule:
                 )
             for k, cw in L.EXPRESSION_CUES[cue].items():
                 weights[k] = weights.get(k, 0.0) + _num(cues, cue, where, 0.0) * cw
-        return LinearRule(_num(d, "jaw", where, 0.0), tuple(sorted(weights.items())), scale, offset)
+        return LinearRule(_num(d, "jaw", where, 0.0), tuple(sorted(weights.items())), scale, offset,
+                          speaking=_num(d, "speaking", where, 0.0))
     return RestRule()

@@ -19,10 +19,12 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 
-def soft_clamp(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, margin: float) -> np.ndarray:
-    """Identity inside [lower+margin, upper−margin]; beyond, a tanh knee that never reaches a limit."""
+def soft_clamp(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, margin) -> np.ndarray:
+    """Identity inside [lower+margin, upper−margin]; beyond, a tanh knee that never reaches a limit.
+
+    `margin` is one number or one per column."""
     lo, hi = lower + margin, upper - margin
-    m = max(margin, 1e-9)
+    m = np.maximum(margin, 1e-9)
     y = np.where(x > hi, hi + m * np.tanh((x - hi) / m), x)
     y = np.where(x < lo, lo - m * np.tanh((lo - x) / m), y)
     return np.clip(y, lower, upper)

@@ -10,6 +10,7 @@ from dyadbot.robot_rules import (
     BendRule,
     DirectionRule,
     EulerRule,
+    KinematicsRule,
     LinearRule,
     RestRule,
     RetargetRule,
@@ -42,11 +43,17 @@ class PoseRotations:
 
 
 def evaluate_rule(rule: RetargetRule, rot: PoseRotations, expressions: np.ndarray,
-                  rest: float) -> np.ndarray:
-    """The joint angle (T,) in radians that `rule` asks for."""
+                  rest: float, speaking: np.ndarray | None = None) -> np.ndarray:
+    """The joint angle (T,) in radians (a target's value, in its unit) that `rule` asks for.
+
+    `speaking` (T,) is the person's speaking flag; where it is not known (None) a rule's
+    speaking term counts the person as not speaking."""
     T = rot.poses.shape[0]
     if isinstance(rule, RestRule):
         return np.full(T, rest)
+    if isinstance(rule, KinematicsRule):
+        raise TypeError(f"a servo driven by the kinematics stage {rule.stage!r} has no rule; "
+                        "retarget its stage's targets instead")
     if isinstance(rule, EulerRule):
         angle = rot.chain(rule.chain).as_euler(rule.order.upper())[:, rule.component]
     elif isinstance(rule, DirectionRule):
@@ -66,6 +73,8 @@ def evaluate_rule(rule: RetargetRule, rot: PoseRotations, expressions: np.ndarra
         for k, w in rule.expression:
             if k < E:  # coefficients a file does not have count as zero
                 angle = angle + w * expressions[:, k]
+        if rule.speaking and speaking is not None:
+            angle = angle + rule.speaking * np.asarray(speaking, dtype=float)
     else:  # pragma: no cover - parse_rule only builds the types above
         raise TypeError(f"unknown rule {rule!r}")
     return rule.scale * angle + rule.offset

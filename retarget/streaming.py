@@ -19,6 +19,11 @@ ahead, so `StreamRetargeter` keeps state across windows and does each stage caus
 
 Continuity, velocity and acceleration limits hold across window boundaries because every
 stage's state is carried over; the goals are still passed through the bus's own limiter.
+
+A robot with a kinematics stage takes its stage's targets through stages 1-4 and then the
+`TaskLimiter` (caps in task space and the stage's workspace, which solves the servo angles);
+those angles join the other joints at stage 5. A rule's speaking term uses the flags given
+to `push` (none given: the person counts as not speaking).
 """
 
 from __future__ import annotations
@@ -32,6 +37,7 @@ from dyadbot.errors import InputError
 from dyadbot.robot import RobotDescription
 from retarget.limits import soft_clamp
 from retarget.rules import PoseRotations, evaluate_rule
+from retarget.task_limiter import TaskLimiter
 
 
 @dataclass(frozen=True)
@@ -88,6 +94,10 @@ class StreamRetargeter:
         self.lower = np.array([x.lower for x in j])
         self.upper = np.array([x.upper for x in j])
         self.margin = robot.retarget.soft_margin
+        kin = robot.kinematics
+        self.task = TaskLimiter(kin, self.rate) if kin is not None else None
+        self.driven = [robot.joint_names.index(n) for n in robot.driven_joints]
+        self.free = [k for k in range(len(j)) if k not in self.driven]
         cutoff = robot.retarget.smooth_hz if smooth_hz is None else smooth_hz
         self.sos = (butter(2, cutoff, btype="low", fs=self.rate, output="sos")
                     if 0 < cutoff < 0.45 * self.rate else None)
@@ -97,15 +107,24 @@ class StreamRetargeter:
         self.last: tuple[int, np.ndarray] | None = None  # (frame, demand) of the last frame
         self.next_sample = 0
 
-    def demand(self, poses: np.ndarray, expressions: np.ndarray) -> np.ndarray:
-        """(n, J) joint angles the robot.toml rules ask for, per frame (no caps)."""
+    def demand(self, poses: np.ndarray, expressions: np.ndarray,
+               speaking: np.ndarray | None = None) -> np.ndarray:
+        """(n, C) what the robot.toml rules ask for, per frame (no caps): the joints with a
+        rule of their own, then a kinematics stage's targets."""
         rot = PoseRotations(np.asarray(poses, float))
-        return np.column_stack([evaluate_rule(j.rule, rot, expressions, j.rest)
-                                for j in self.robot.joints])
+        rules = [self.robot.joints[k].rule for k in self.free]
+        rests = [self.robot.joints[k].rest for k in self.free]
+        if self.task is not None:
+            rules += [t.rule for t in self.task.kin.targets]
+            rests += [t.rest for t in self.task.kin.targets]
+        return np.column_stack([evaluate_rule(r, rot, expressions, rest, speaking)
+                                for r, rest in zip(rules, rests, strict=True)])
 
-    def push(self, poses: np.ndarray, expressions: np.ndarray, start: int) -> GoalChunk:
-        """Frames [start, start + n) of one person ((n, 165) poses, (n, E) expressions)."""
-        d = self.demand(poses, expressions)
+    def push(self, poses: np.ndarray, expressions: np.ndarray, start: int,
+             speaking: np.ndarray | None = None) -> GoalChunk:
+        """Frames [start, start + n) of one person ((n, 165) poses, (n, E) expressions,
+        optionally (n,) speaking flags)."""
+        d = self.demand(poses, expressions, speaking)
         frames = np.arange(start, start + len(d))
         if self.last is not None:
             if start != self.last[0] + 1:
@@ -126,6 +145,10 @@ class StreamRetargeter:
             if self.zi is None:
                 self.zi = sosfilt_zi(self.sos)[:, :, None] * x[0][None, None, :]
             x, self.zi = sosfilt(self.sos, x, axis=0, zi=self.zi)
-        x = soft_clamp(x, self.lower, self.upper, self.margin)
-        q = np.clip(self.caps.run(x), self.lower, self.upper)
+        q = np.empty((len(x), len(self.lower)))
+        nf = len(self.free)
+        q[:, self.free] = soft_clamp(x[:, :nf], self.lower[self.free], self.upper[self.free], self.margin)
+        if self.task is not None:
+            q[:, self.driven] = self.task.run(x[:, nf:])[1]
+        q = np.clip(self.caps.run(q), self.lower, self.upper)
         return GoalChunk(first, q)

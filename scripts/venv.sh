@@ -8,6 +8,25 @@ if [ ! -x .venv/bin/python ]; then
   .venv/bin/python -m pip install -q --upgrade pip
 fi
 extras="${DYADBOT_EXTRAS:-}"
+# The reachy extra builds PyGObject (cairo and gobject-introspection headers) and imports
+# GStreamer typelibs; without those system packages it is left out and its tests skip.
+reachy_libs() {  # (no pipeline: callers run with pipefail)
+  pkg-config --exists cairo gobject-introspection-1.0 2>/dev/null || return 1
+  local f
+  for f in /usr/lib/*/girepository-1.0/Gst-1.0.typelib /usr/lib/girepository-1.0/Gst-1.0.typelib; do
+    [ -e "$f" ] && return 0
+  done
+  return 1
+}
+case ",$extras," in
+  *,reachy,*)
+    if ! reachy_libs; then
+      echo "note: leaving out the reachy extra: it needs the system packages pkg-config libcairo2-dev" \
+           "libgirepository1.0-dev gir1.2-gstreamer-1.0 gir1.2-gst-plugins-base-1.0 (docs/reachy-mini.md);" \
+           "the Reachy Mini tests will skip" >&2
+      extras="$(echo ",$extras," | sed 's/,reachy,/,/; s/^,//; s/,$//')"
+    fi ;;
+esac
 stamp=".venv/.dyadbot-installed${extras:+-${extras//,/-}}"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   case ",$extras," in

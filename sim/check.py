@@ -6,6 +6,13 @@ category what docs/simulation.md describes. The verdict fails, with one short li
 reason, on any contact, on commands outside the limits or over max_velocity, on a
 tracking error above TRACKING_MAX_ERROR, or on saturation for more than
 SATURATION_MAX_FRACTION of the time.
+
+A robot with a kinematics stage is also judged in its task space: the stage's forward
+kinematics of the commanded servo angles gives each target over time, which must stay
+inside its robot.toml limits (within TARGET_LIMIT_EPS) and under its velocity cap (a
+warning beyond SPEED_TOLERANCE, since the joints' own caps are what the servos see). A robot
+with closed chains (equality constraints in its MJCF) fails when a chain opens by more than
+CHAIN_MAX_GAP in the simulation.
 """
 
 from __future__ import annotations
@@ -29,6 +36,8 @@ SATURATION_MAX_FRACTION = 0.20  # fail when saturated longer than this share of 
 SPEED_TOLERANCE = 0.01  # fail when a commanded speed exceeds max_velocity by more than 1 %
 ACCEL_TOLERANCE = 0.01  # warn when a commanded acceleration exceeds the cap by more than 1 %
 TRACKING_MAX_ERROR = 0.20  # rad: fail when |sim - command| ever exceeds this
+TARGET_LIMIT_EPS = {"rad": 1e-3, "m": 1e-4}  # a target this far past a limit is outside it
+CHAIN_MAX_GAP = 1e-3  # m: fail when a closed chain opens wider than this
 
 THRESHOLDS = {
     "limit_eps_rad": LIMIT_EPS,
@@ -37,6 +46,8 @@ THRESHOLDS = {
     "speed_tolerance": SPEED_TOLERANCE,
     "acceleration_tolerance": ACCEL_TOLERANCE,
     "tracking_max_error_rad": TRACKING_MAX_ERROR,
+    "target_limit_eps": dict(TARGET_LIMIT_EPS),
+    "chain_max_gap_m": CHAIN_MAX_GAP,
 }
 
 
@@ -63,6 +74,34 @@ class JointReport:
 
 
 @dataclass(frozen=True)
+class TargetReport:
+    """One task-space target of a kinematics stage, from the commanded servo angles."""
+
+    seat: int
+    robot: str
+    target: str
+    unit: str
+    lower: float
+    upper: float
+    min_value: float
+    max_value: float
+    outside_limits: int  # samples beyond a limit by more than TARGET_LIMIT_EPS
+    max_speed: float  # unit/s
+    max_velocity: float
+
+
+@dataclass(frozen=True)
+class ChainReport:
+    """How far one seat's closed chains (equality constraints) opened in the simulation."""
+
+    seat: int
+    robot: str
+    constraints: int
+    max_gap: float  # m (or rad for angular constraints)
+    rms_gap: float
+
+
+@dataclass(frozen=True)
 class CheckReport:
     robots: tuple[str, ...]
     fps: float
@@ -73,6 +112,8 @@ class CheckReport:
     warnings: tuple[str, ...] = ()
     wall_seconds: float = 0.0
     thresholds: dict = field(default_factory=lambda: dict(THRESHOLDS))
+    targets: tuple[TargetReport, ...] = ()
+    chains: tuple[ChainReport, ...] = ()
 
     @property
     def passed(self) -> bool:
@@ -99,6 +140,8 @@ class CheckReport:
             "duration_s": self.duration,
             "thresholds": dict(self.thresholds),
             "joints": [asdict(j) for j in self.joints],
+            "targets": [asdict(t) for t in self.targets],
+            "chains": [asdict(c) for c in self.chains],
             "contacts": [c.to_json() for c in self.contacts],
             "timing": {"wall_s": self.wall_seconds, "realtime_factor": _finite(self.realtime_factor)},
         }
@@ -122,6 +165,18 @@ class CheckReport:
                 f"{100 * j.at_limit_fraction:5.1f} {100 * j.saturation_fraction:5.1f} "
                 f"{j.max_command_speed:6.2f} {j.max_sim_speed:6.2f} {j.max_velocity:5.1f} "
                 f"{j.max_command_acceleration:6.1f} {j.max_acceleration:5.1f}")
+        if self.targets:
+            lines.append(f"{'target (kinematics stage)':<34} {'min':>8} {'max':>8} {'lower':>8} "
+                         f"{'upper':>8} {'v max':>7} {'v cap':>6}")
+        for t in self.targets:
+            flag = "!" if t.outside_limits else " "
+            lines.append(f"{flag}{f's{t.seat} {t.robot}.{t.target} ({t.unit})':<33} {t.min_value:8.3f} "
+                         f"{t.max_value:8.3f} {t.lower:8.3f} {t.upper:8.3f} {t.max_speed:7.2f} "
+                         f"{t.max_velocity:6.2f}")
+        for c in self.chains:
+            lines.append(f"{'!' if c.max_gap > CHAIN_MAX_GAP else ' '}s{c.seat} {c.robot}: "
+                         f"{c.constraints} closed-chain constraints open at most {1000 * c.max_gap:.3f} mm "
+                         f"(rms {1000 * c.rms_gap:.3f} mm)")
         lines.append("contacts: none" if not self.contacts else "contacts:")
         for c in self.contacts:
             lines.append(f"  {c.category}: from {c.first_time:.2f} s, {c.ticks} samples")
@@ -144,12 +199,70 @@ def check_trajectory(traj: Trajectory, robots: list[RobotDescription] | None = N
     result = simulate(scene, command, traj.times)
     joints = _joint_reports(scene, result)
     contacts = summarise(scene, result.contact_tick, result.contact_geoms, result.times)
+    targets = tuple(t for s, mt in zip(scene.seats, matched, strict=True)
+                    for t in _target_reports(s.index, mt.robot, mt.positions, traj.times))
+    chains = _chain_reports(scene, result)
     reasons, warnings = _verdict(joints, contacts)
+    more_reasons, more_warnings = _task_verdict(targets, chains)
     return CheckReport(
         robots=tuple(mt.robot.name for mt in matched), fps=traj.fps,
         duration=float(traj.n_frames / traj.fps), joints=joints, contacts=contacts,
-        reasons=tuple(reasons), warnings=tuple(warnings), wall_seconds=result.wall_seconds,
+        reasons=tuple(reasons + more_reasons), warnings=tuple(warnings + more_warnings),
+        wall_seconds=result.wall_seconds, targets=targets, chains=chains,
     )
+
+
+def _target_reports(seat: int, robot: RobotDescription, positions: np.ndarray,
+                    times: np.ndarray) -> tuple[TargetReport, ...]:
+    """A kinematics stage's targets as the commanded servo angles make them."""
+    kin = robot.kinematics
+    if kin is None:
+        return ()
+    cols = [robot.joint_names.index(n) for n in kin.joint_names]
+    x = kin.stage.forward(positions[:, cols])
+    speed = np.abs(np.diff(x, axis=0)) / np.diff(times)[:, None]
+    out = []
+    for k, t in enumerate(kin.targets):
+        eps = TARGET_LIMIT_EPS[t.unit]
+        outside = int(np.sum((x[:, k] < t.lower - eps) | (x[:, k] > t.upper + eps)))
+        out.append(TargetReport(seat=seat, robot=robot.name, target=t.name, unit=t.unit,
+                                lower=t.lower, upper=t.upper, min_value=float(x[:, k].min()),
+                                max_value=float(x[:, k].max()), outside_limits=outside,
+                                max_speed=float(speed[:, k].max(initial=0.0)),
+                                max_velocity=t.max_velocity))
+    return tuple(out)
+
+
+def _chain_reports(scene, r: SimResult) -> tuple[ChainReport, ...]:
+    if r.chain_gap is None:
+        return ()
+    out = []
+    for s in scene.seats:
+        count = int(np.sum(scene.eq_seat == s.index))
+        if count:
+            gap = r.chain_gap[:, s.index]
+            out.append(ChainReport(seat=s.index, robot=s.robot.name, constraints=count,
+                                   max_gap=float(gap.max()), rms_gap=float(np.sqrt(np.mean(gap**2)))))
+    return tuple(out)
+
+
+def _task_verdict(targets: tuple[TargetReport, ...],
+                  chains: tuple[ChainReport, ...]) -> tuple[list[str], list[str]]:
+    reasons, warnings = [], []
+    for t in targets:
+        name = f"s{t.seat} {t.robot}.{t.target}"
+        if t.outside_limits:
+            reasons.append(f"{name}: the commanded servo angles put it outside its limits "
+                           f"[{t.lower:g}, {t.upper:g}] {t.unit} in {t.outside_limits} samples "
+                           f"({t.min_value:.3f}..{t.max_value:.3f})")
+        if t.max_speed > t.max_velocity * (1 + SPEED_TOLERANCE):
+            warnings.append(f"{name}: moves at up to {t.max_speed:.2f} {t.unit}/s, above its "
+                            f"max_velocity {t.max_velocity:g}")
+    for c in chains:
+        if c.max_gap > CHAIN_MAX_GAP:
+            reasons.append(f"s{c.seat} {c.robot}: a closed chain opened by {1000 * c.max_gap:.2f} mm "
+                           f"(limit {1000 * CHAIN_MAX_GAP:g} mm); the servos fight the mechanism")
+    return reasons, warnings
 
 
 def _joint_reports(scene, r: SimResult) -> tuple[JointReport, ...]:

@@ -4,15 +4,18 @@ Three figures, in the robot's base frame (the MJCF's world frame: z up, the base
 
 - `rest_radius`: the farthest any geom reaches from the base's vertical axis in the rest pose
   (the robot's footprint, arms included, as it stands still);
-- `reach`: the same over the joint ranges, the maximum over the rest pose, each joint alone
-  at each of its limits, and `SAMPLES` seeded uniform configurations inside the limits;
+- `reach`: the same over the joint ranges, the maximum over the configurations
+  `sim.configurations` gives (the rest pose, each joint — or each task-space target of a
+  kinematics stage — alone at each of its limits, and seeded uniform samples);
 - `height`: the top of the highest geom in the rest pose.
 
 Every geom counts (collision and visual: a visual shell that overlaps the partner is as
 wrong on video as a collision), except planes and height fields. Spheres, capsules and
 cylinders are measured from their centres or axis ends plus their radius, anything else from
 the corners of its bounding box, so the figures are never smaller than the geometry. Joints
-that are not the robot's servos (passive ones) stay where the MJCF puts them.
+that are not the robot's servos (passive ones) stay where the MJCF puts them, unless they
+close a chain: then `sim.assemble` solves them for every configuration, and a configuration
+whose chains cannot close is left out.
 """
 
 from __future__ import annotations
@@ -25,8 +28,6 @@ from dyadbot.mujoco_env import import_mujoco
 
 mujoco = import_mujoco()
 
-SAMPLES = 1024  # random configurations (seeded): the reach of the shipped robots settles by ~1000
-SEED = 0
 _CORNERS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
 _SKIP = (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_HFIELD)
 
@@ -40,14 +41,17 @@ class RobotSize:
     height: float
 
 
-def measure(model: mujoco.MjModel, qpos_adr: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-            rest: np.ndarray) -> RobotSize:
-    """Measure a robot compiled alone (`robot_spec(robot).compile()`); `qpos_adr`, `lower`,
-    `upper` and `rest` describe its servo joints."""
+CLOSED_TOLERANCE = 1e-6  # m: a configuration whose chains close worse than this is left out
+
+
+def measure(model: mujoco.MjModel, qpos_adr: np.ndarray, poses: np.ndarray,
+            assembler=None) -> RobotSize:
+    """Measure a robot compiled alone (`robot_spec(robot).compile()`) over `poses`, (S, J)
+    angles of its servo joints at `qpos_adr`, the rest pose first; `assembler`
+    (`sim.assemble.ChainAssembler`) closes its chains when it has any."""
     keep = np.flatnonzero(~np.isin(model.geom_type, _SKIP))
     local, pad = _geom_points(model, keep)
-    poses = _configurations(np.asarray(lower, float), np.asarray(upper, float), np.asarray(rest, float))
-    xpos, xmat = _pose_geoms(model, qpos_adr, poses, keep)
+    xpos, xmat = _pose_geoms(model, qpos_adr, np.asarray(poses, float), keep, assembler)
     world = np.einsum("sgij,gkj->sgki", xmat, local) + xpos[:, :, None, :]
     radius = np.hypot(world[..., 0], world[..., 1]).max(axis=2) + pad  # (poses, geoms)
     top = world[0, ..., 2].max(axis=1) + pad
@@ -74,25 +78,24 @@ def _geom_points(model: mujoco.MjModel, geoms: np.ndarray) -> tuple[np.ndarray, 
     return local, pad
 
 
-def _configurations(lower: np.ndarray, upper: np.ndarray, rest: np.ndarray) -> np.ndarray:
-    """The rest pose first, then each joint alone at each limit, then seeded uniform samples."""
-    n = len(rest)
-    alone = np.repeat(rest[None], 2 * n, axis=0)
-    alone[np.arange(n), np.arange(n)] = lower
-    alone[n + np.arange(n), np.arange(n)] = upper
-    sampled = np.random.default_rng(SEED).uniform(lower, upper, size=(SAMPLES, n))
-    return np.vstack([rest[None], alone, sampled])
-
-
 def _pose_geoms(model: mujoco.MjModel, qpos_adr: np.ndarray, poses: np.ndarray,
-                geoms: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World position and orientation of `geoms` in each pose (forward kinematics only)."""
+                geoms: np.ndarray, assembler=None) -> tuple[np.ndarray, np.ndarray]:
+    """World position and orientation of `geoms` in each pose (forward kinematics only; the
+    chains closed from one pose to the next where there are any). Poses whose chains do not
+    close are dropped; the rest pose (the first) always counts."""
     data = mujoco.MjData(model)
-    xpos = np.empty((len(poses), len(geoms), 3))
-    xmat = np.empty((len(poses), len(geoms), 3, 3))
+    closed = assembler is not None and assembler.active
+    xpos, xmat = [], []
     for s, q in enumerate(poses):
-        data.qpos[qpos_adr] = q
-        mujoco.mj_kinematics(model, data)
-        xpos[s] = data.geom_xpos[geoms]
-        xmat[s] = data.geom_xmat[geoms].reshape(-1, 3, 3)
-    return xpos, xmat
+        if closed:
+            if s:
+                start = data.qpos.copy()
+            if assembler.move(data, qpos_adr, q) > CLOSED_TOLERANCE and s:
+                data.qpos[:] = start  # an unreachable sample: skip it, go on from the last
+                continue
+        else:
+            data.qpos[qpos_adr] = q
+            mujoco.mj_kinematics(model, data)
+        xpos.append(data.geom_xpos[geoms].copy())
+        xmat.append(data.geom_xmat[geoms].reshape(-1, 3, 3).copy())
+    return np.array(xpos), np.array(xmat)

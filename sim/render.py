@@ -1,8 +1,9 @@
 """Offscreen MP4 of the robots acting out a trajectory, optionally beside the people.
 
 Kinematic playback: per video frame the robots' qpos is set from the trajectory (linear
-interpolation at the video frame's time; or from the simulated qpos with `simulated=True`)
-and `mj_forward` poses the scene, which the scene's fixed cameras film: `view="side"` is the
+interpolation at the video frame's time; or from the simulated qpos with `simulated=True`),
+closed chains are closed by solving their passive joints from the previous frame's
+(`sim.assemble`), and `mj_forward` poses the scene, which the scene's fixed cameras film: `view="side"` is the
 side camera `sim.scene.CAMERA`, `"front"` each robot from the front (`FRONT_CAMERAS`, side by
 side, seat 0 left), `"both"` (the default) the side view beside the two fronts. With a
 `DyadMotion`, the frame is split: people as stick figures on the left (capsules added to
@@ -41,6 +42,7 @@ from sim.simulate import simulate  # noqa: E402
 from sim.tracks import match_tracks  # noqa: E402
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov")
+VIDEO_MESH_FACES = 3000  # faces per visual-only mesh in video scenes (`sim.mesh_detail`)
 PEOPLE_CAMERA = "people"
 VIEWS = ("side", "front", "both")  # what the robot panel shows (`view_layout`)
 DEFAULT_VIEW = "both"
@@ -72,7 +74,7 @@ def render_video(traj: Trajectory, out_path: str | os.PathLike,
     if audio is not None and not Path(audio).is_file():
         raise InputError(f"{audio}: sound track not found")
     matched = match_tracks(traj, robots)
-    scene = build_scene([mt.robot for mt in matched], spacing=spacing)
+    scene = build_scene([mt.robot for mt in matched], spacing=spacing, max_mesh_faces=VIDEO_MESH_FACES)
     command = np.concatenate([mt.positions for mt in matched], axis=1)
     times = traj.times - traj.times[0]
     if simulated:
@@ -206,6 +208,7 @@ class _RobotPanel:
         self.data = mujoco.MjData(self.model)
         self.data.qpos[:] = scene.rest_qpos()
         self.adr = scene.qpos_adr
+        self.assembler = scene.assembler
         self.frame = np.zeros((height, width, 3), np.uint8)
         self.fovy = self.model.cam_fovy.copy()  # widened below for the view, restored on close
         self.views = []  # (camera, rows, columns, renderer)
@@ -222,7 +225,10 @@ class _RobotPanel:
 
     def render(self, q: np.ndarray) -> np.ndarray:
         """The panel's image for joint positions `q`; the next call may reuse its buffer."""
-        self.data.qpos[self.adr] = q
+        if self.assembler.active:
+            self.assembler.move(self.data, self.adr, q)
+        else:
+            self.data.qpos[self.adr] = q
         mujoco.mj_forward(self.model, self.data)
         if len(self.views) == 1:
             return self._film(self.views[0][0], self.views[0][3])

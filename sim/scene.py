@@ -12,7 +12,9 @@ from robot.toml and is added here (docs/simulation.md has the numbers):
 
 Joints robot.toml lists in `unused_joints` are removed (their bodies stay where the MJCF puts
 them; a free joint's body is welded where it is); `passive_joints` keep what the MJCF gives
-them and get no actuator. Contacts between a body and its parent are never simulated or
+them and get no actuator. The MJCF's equality constraints (closed chains) stay in the scene;
+the passive joints of a closed chain are solved so that it is closed in the rest pose
+(`sim.assemble`), where every simulation and every video starts. Contacts between a body and its parent are never simulated or
 checked: MuJoCo filters them itself except where the parent is welded to the world (the base
 on the table), so those pairs are excluded here (`exclude_parent_contacts`).
 
@@ -33,7 +35,10 @@ from dyadbot.errors import RobotDescriptionError
 from dyadbot.mujoco_env import import_mujoco
 from dyadbot.robot import RobotDescription
 from dyadbot.robot_joints import literal
-from dyadbot.robot_mjcf import check_mjcf, mjcf_spec, remove_joints
+from dyadbot.robot_mjcf import check_mjcf, mjcf_joints, mjcf_spec, remove_joints
+from sim.assemble import ChainAssembler
+from sim.configurations import robot_configurations
+from sim.mesh_detail import lighten_meshes
 from sim.reach import RobotSize, measure
 
 mujoco = import_mujoco()
@@ -54,6 +59,7 @@ MIN_ASPECT = 1.2  # the side camera frames both robots down to this width/height
 FLOOR_GRID = 0.25  # m, the floor is drawn as squares this big (0.05 drew 14,400 per image)
 SLICES = (16, 10)  # slices and stacks of drawn spheres and capsules (MuJoCo's default 28, 16)
 MAX_SEATS = 2
+CLOSED_TOLERANCE = 1e-6  # m: the rest pose's closed chains must close this well
 
 
 @dataclass(frozen=True, eq=False)
@@ -92,6 +98,16 @@ class Scene:
     # per camera: the narrowest width/height its fovy keeps everything in view (renderers
     # widen the fovy for narrower images)
     frame_aspect: dict[str, float] = field(default_factory=dict)
+    passive_dofs: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # all seats
+    eq_seat: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # per equality
+    rest_state: np.ndarray | None = None  # qpos at rest with the closed chains closed
+
+    @property
+    def assembler(self) -> ChainAssembler:
+        """Closes the scene's chains by moving its passive joints (`sim.assemble`)."""
+        if "_assembler" not in self.__dict__:
+            self.__dict__["_assembler"] = ChainAssembler(self.model, self.passive_dofs)
+        return self.__dict__["_assembler"]
 
     @property
     def qpos_adr(self) -> np.ndarray:
@@ -107,7 +123,9 @@ class Scene:
         return np.concatenate([s.actuator_ids for s in self.seats])
 
     def rest_qpos(self) -> np.ndarray:
-        """A full qpos vector with every robot in its rest pose."""
+        """A full qpos vector with every robot in its rest pose (closed chains closed)."""
+        if self.rest_state is not None:
+            return self.rest_state.copy()
         q = self.model.qpos0.copy()
         for s in self.seats:
             q[s.qpos_adr] = s.rest
@@ -129,12 +147,13 @@ def robot_spec(robot: RobotDescription) -> mujoco.MjSpec:
 
     The MJCF was parsed and checked when the robot loaded (`dyadbot.robot_mjcf`); this is a
     fresh copy of that parse."""
-    check_mjcf(robot.mjcf, robot.path.parent if robot.path else robot.mjcf.parent, robot.joint_names,
+    check_mjcf(robot.mjcf, robot.mjcf_folder, robot.joint_names,
                tuple(literal(n) for n in robot.unused_joints),
-               tuple(literal(n) for n in robot.passive_joints))
-    spec = mjcf_spec(robot.mjcf)
+               tuple(literal(n) for n in robot.passive_joints), robot.remove_mjcf_actuators)
+    spec = mjcf_spec(robot.mjcf, robot.remove_mjcf_actuators)
     remove_joints(spec, robot.unused_joints)
     exclude_parent_contacts(spec)
+    _set_passive_dynamics(spec, robot)
     servo = robot.servo
     to_spec_angle = np.degrees if spec.compiler.degree else (lambda a: a)
     damping = servo.stall_torque / servo.no_load_speed
@@ -145,11 +164,30 @@ def robot_spec(robot: RobotDescription) -> mujoco.MjSpec:
         jt.limited = on
         jt.damping = [damping, 0.0, 0.0]  # linear term only (MuJoCo ≥ 3.5 takes a polynomial)
         jt.armature = servo.armature
+        if servo.frictionloss is not None:
+            jt.frictionloss = servo.frictionloss
         act = spec.add_actuator(name=j.name, target=j.name, trntype=mujoco.mjtTrn.mjTRN_JOINT)
         act.set_to_position(kp=servo.position_gain)
         act.ctrlrange, act.ctrllimited = [j.lower, j.upper], on
         act.forcerange, act.forcelimited = [-servo.stall_torque, servo.stall_torque], on
     return spec
+
+
+def _set_passive_dynamics(spec: mujoco.MjSpec, robot: RobotDescription) -> None:
+    """robot.toml's `[passive]` values, where given, replace the MJCF's on passive joints."""
+    p = robot.passive
+    if p.damping is None and p.frictionloss is None and p.armature is None:
+        return
+    wanted = set(robot.passive_joints)
+    for label, joint in mjcf_joints(spec):
+        if label.label not in wanted:
+            continue
+        if p.damping is not None:
+            joint.damping = [p.damping, 0.0, 0.0]
+        if p.frictionloss is not None:
+            joint.frictionloss = p.frictionloss
+        if p.armature is not None:
+            joint.armature = p.armature
 
 
 def exclude_parent_contacts(spec: mujoco.MjSpec) -> None:
@@ -176,10 +214,13 @@ def exclude_parent_contacts(spec: mujoco.MjSpec) -> None:
                 have.add(frozenset((body.name, child.name)))
 
 
-def build_scene(robots: list[RobotDescription], spacing: float | None = None) -> Scene:
+def build_scene(robots: list[RobotDescription], spacing: float | None = None,
+                max_mesh_faces: int | None = None) -> Scene:
     """Stand one or two robots on a table facing each other and compile the scene.
 
-    `spacing` (m, base to base) overrides the spacing their sizes need (`spacing_for`)."""
+    `spacing` (m, base to base) overrides the spacing their sizes need (`spacing_for`).
+    `max_mesh_faces` lightens visual-only meshes to that many faces each, for video
+    (`sim.mesh_detail`; the check never passes it)."""
     robots = list(robots)
     if not 1 <= len(robots) <= MAX_SEATS:
         raise RobotDescriptionError(f"a scene holds 1 or 2 robots, got {len(robots)}")
@@ -200,21 +241,51 @@ def build_scene(robots: list[RobotDescription], spacing: float | None = None) ->
         yaw = 0.0 if i == 0 else np.pi
         frame = spec.worldbody.add_frame(pos=[x, 0.0, TABLE_HEIGHT], quat=_yaw_quat(yaw))
         child = robot_spec(robot)
+        if max_mesh_faces is not None:
+            lighten_meshes(child, max_mesh_faces, key=(robot, robot.mjcf.stat().st_mtime_ns))
         root_name = child.worldbody.first_body().name
         spec.attach(child, prefix=f"s{i}/", frame=frame)
         spec.add_exclude(bodyname1=f"s{i}/{root_name}", bodyname2="table")
     model = spec.compile()
-    return _index(model, robots, spacing, sizes, table, aspects)
+    scene = _index(model, robots, spacing, sizes, table, aspects)
+    return _close_rest(scene)
+
+
+def _close_rest(scene: Scene) -> Scene:
+    """The scene with its closed chains closed in the rest pose (unchanged without any)."""
+    if not scene.assembler.active:
+        return scene
+    data = mujoco.MjData(scene.model)
+    data.qpos[:] = scene.model.qpos0
+    residual = scene.assembler.move(data, scene.qpos_adr, np.concatenate([s.rest for s in scene.seats]))
+    if residual > CLOSED_TOLERANCE:
+        names = ", ".join(s.robot.name for s in scene.seats)
+        raise RobotDescriptionError(
+            f"{names}: the MJCF's closed chains (equality constraints) do not close in the rest pose "
+            f"(residual {residual:.2g}); check the rest angles and the MJCF's constraints")
+    object.__setattr__(scene, "rest_state", data.qpos.copy())
+    return scene
 
 
 # --- sizes and layout ---------------------------------------------------------------------
 
+_sizes: dict[tuple, RobotSize] = {}
+
+
 def robot_size(robot: RobotDescription) -> RobotSize:
-    """The room `robot` takes on the table (`sim.reach`), measured on its spec compiled alone."""
-    model = robot_spec(robot).compile()
-    jid = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in robot.joint_names]
-    return measure(model, model.jnt_qposadr[jid], np.array([j.lower for j in robot.joints]),
-                   np.array([j.upper for j in robot.joints]), np.array([j.rest for j in robot.joints]))
+    """The room `robot` takes on the table (`sim.reach`), measured on its spec compiled alone
+    (kept for the process: a check and its video measure a robot once)."""
+    st = robot.mjcf.stat()
+    key = (robot, st.st_mtime_ns, st.st_size)
+    if key not in _sizes:
+        model = robot_spec(robot).compile()
+        jid = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, n) for n in robot.joint_names]
+        servo_dofs = set(model.jnt_dofadr[jid].tolist())
+        passive = np.array([d for d in range(model.nv) if d not in servo_dofs], dtype=np.int64)
+        assembler = ChainAssembler(model, passive)
+        poses = robot_configurations(robot, closed=assembler.active)
+        _sizes[key] = measure(model, model.jnt_qposadr[jid], poses, assembler)
+    return _sizes[key]
 
 
 def spacing_for(sizes: tuple[RobotSize, ...]) -> float:
@@ -402,7 +473,28 @@ def _index(model: mujoco.MjModel, robots: list[RobotDescription], spacing: float
     table_body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "table")
     table_geoms = np.flatnonzero(model.geom_bodyid == table_body)
     geom_seat[table_geoms] = -1
+    servo_dofs = set(np.concatenate([s.dof_adr for s in seats]).tolist())
+    passive = np.array([d for d in range(model.nv) if d not in servo_dofs], dtype=np.int64)
     return Scene(model=model, seats=tuple(seats), table_geom_ids=table_geoms,
                  geom_seat=geom_seat, spacing=float(spacing), sizes=sizes, table_size=table,
-                 front_cameras=FRONT_CAMERAS[:len(robots)], frame_aspect=frame_aspect)
+                 front_cameras=FRONT_CAMERAS[:len(robots)], frame_aspect=frame_aspect,
+                 passive_dofs=passive, eq_seat=_equality_seats(model, seats))
+
+
+def _equality_seats(model: mujoco.MjModel, seats: list[Seat]) -> np.ndarray:
+    """Per equality constraint, the seat whose robot it belongs to (-1 for none)."""
+    roots = {int(model.body_rootid[model.jnt_bodyid[s.joint_ids[0]]]): s.index for s in seats}
+    out = np.full(model.neq, -1, dtype=np.int64)
+    for e in range(model.neq):
+        kind, obj = int(model.eq_objtype[e]), int(model.eq_obj1id[e])
+        if kind == mujoco.mjtObj.mjOBJ_SITE:
+            body = int(model.site_bodyid[obj])
+        elif kind == mujoco.mjtObj.mjOBJ_JOINT:
+            body = int(model.jnt_bodyid[obj])
+        elif kind == mujoco.mjtObj.mjOBJ_BODY:
+            body = obj
+        else:  # tendons, flexes: not part of a robot's closed chains here
+            continue
+        out[e] = roots.get(int(model.body_rootid[body]), -1)
+    return out
 

@@ -6,6 +6,10 @@ runs at the scene's timestep (2 ms); the steps between two samples are taken wit
 `mj_step(m, d, nstep=k)` call, where k follows the sample times (so a rate that does not
 divide 500 Hz, or recorded, uneven times, hold each command for its own share of steps).
 State and contacts are recorded once per sample, after the steps of the previous sample.
+
+Closed chains (the MJCF's equality constraints) are simulated as MuJoCo simulates them, as
+soft constraints; the passive joints start closed at the first sample (`sim.assemble`), and
+each sample records, per seat, the largest distance by which a constraint is open.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ class SimResult:
     contact_tick: np.ndarray  # (K,) sample index of each recorded contact
     contact_geoms: np.ndarray  # (K, 2) geom ids of each recorded contact
     wall_seconds: float
+    chain_gap: np.ndarray | None = None  # (N, seats) largest open equality constraint, m (or rad)
 
     @property
     def sim_seconds(self) -> float:
@@ -57,9 +62,11 @@ def simulate(scene: Scene, command: np.ndarray, times: np.ndarray) -> SimResult:
     ticks: list[int] = []
     pairs: list[np.ndarray] = []
 
+    gaps = _GapMeter(scene, n)
+
     start = time.perf_counter()
     d.qpos[:] = scene.rest_qpos()
-    d.qpos[qa] = command[0]
+    scene.assembler.move(d, qa, command[0])
     d.ctrl[aa] = command[0]
     mujoco.mj_forward(m, d)
     for i in range(n):
@@ -68,6 +75,7 @@ def simulate(scene: Scene, command: np.ndarray, times: np.ndarray) -> SimResult:
         qpos[i] = d.qpos[qa]
         qvel[i] = d.qvel[da]
         force[i] = d.actuator_force[aa]
+        gaps.record(i, d)
         if d.ncon:
             g = d.contact.geom[: d.ncon]
             ticks.extend([i] * len(g))
@@ -79,5 +87,28 @@ def simulate(scene: Scene, command: np.ndarray, times: np.ndarray) -> SimResult:
         times=np.asarray(times, dtype=np.float64) - times[0], command=command, qpos=qpos,
         qvel=qvel, force=force, contact_tick=np.asarray(ticks, dtype=np.int64),
         contact_geoms=np.concatenate(pairs) if pairs else np.zeros((0, 2), dtype=np.int64),
-        wall_seconds=wall,
+        wall_seconds=wall, chain_gap=gaps.gap,
     )
+
+
+class _GapMeter:
+    """Per sample and seat, the largest residual (its norm) of that seat's equality constraints."""
+
+    def __init__(self, scene: Scene, n: int):
+        self.seat_of = scene.eq_seat
+        self.n_seats = len(scene.seats)
+        self.gap = np.zeros((n, self.n_seats)) if len(self.seat_of) else None
+
+    def record(self, i: int, d) -> None:
+        if self.gap is None:
+            return
+        rows = np.flatnonzero(d.efc_type[: d.nefc] == mujoco.mjtConstraint.mjCNSTR_EQUALITY)
+        if not len(rows):
+            return
+        # a constraint's rows are the components of its residual (3 for `connect`)
+        size = np.sqrt(np.bincount(d.efc_id[rows], weights=d.efc_pos[rows] ** 2,
+                                   minlength=len(self.seat_of)))
+        for s in range(self.n_seats):
+            mine = size[self.seat_of == s]
+            if len(mine):
+                self.gap[i, s] = mine.max()

@@ -43,6 +43,11 @@ def cmd_robots(args) -> int:
                         "max_velocity": j.max_velocity, "max_acceleration": j.max_acceleration,
                         "rest": j.rest} for j in r.joints],
             "unused_joints": list(r.unused_joints), "passive_joints": list(r.passive_joints),
+            "kinematics": None if r.kinematics is None else {
+                "stage": r.kinematics.stage_name, "drives": list(r.kinematics.joint_names),
+                "targets": [{"name": t.name, "unit": t.unit, "lower": t.lower, "upper": t.upper,
+                             "max_velocity": t.max_velocity, "max_acceleration": t.max_acceleration,
+                             "rest": t.rest} for t in r.kinematics.targets]},
         } for r in robots], indent=2))
     else:
         for r in robots:
@@ -51,6 +56,12 @@ def cmd_robots(args) -> int:
             print(f"  {'joint':22s} {'id':>3s} {'lower':>7s} {'upper':>7s} {'v max':>6s} {'a max':>6s}  (rad, rad/s, rad/s²)")
             for j in r.joints:
                 print(f"  {j.name:22s} {j.id:3d} {j.lower:7.2f} {j.upper:7.2f} {j.max_velocity:6.1f} {j.max_acceleration:6.0f}")
+            if r.kinematics:
+                k = r.kinematics
+                print(f"  kinematics stage {k.stage_name} drives {', '.join(k.joint_names)} from:")
+                for t in k.targets:
+                    print(f"    {t.name:20s} {t.lower:7.3f} {t.upper:7.3f} {t.unit:3s}  v max {t.max_velocity:g}"
+                          f" {t.unit}/s, a max {t.max_acceleration:g} {t.unit}/s²")
             if r.passive_joints:
                 print(f"  passive (not driven): {', '.join(r.passive_joints)}")
             if r.unused_joints:

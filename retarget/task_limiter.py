@@ -1,0 +1,36 @@
+"""The causal limiter of a kinematics stage's task-space targets, one control sample at a time.
+
+What the offline pipeline does to targets with look-ahead (`retarget.task_space`), done
+causally for a stream: a velocity and acceleration cap per target that brakes in time
+(`retarget.streaming.CausalCaps`), then the robot's `Workspace` (the targets' limits, the
+stage's reach, the motors' ranges), which also solves the servo angles. The workspace comes
+last, so what leaves the limiter is always reachable; the servo angles still go through the
+joints' own caps (and on hardware through the bus's limiter).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dyadbot.kinematics.stage import KinematicsSpec
+from retarget.limits import soft_clamp
+
+
+class TaskLimiter:
+    """Task-space targets (n, K) → allowed targets and servo angles, state kept across calls."""
+
+    def __init__(self, kin: KinematicsSpec, rate: float):
+        from retarget.streaming import CausalCaps  # one module defines the causal caps
+
+        self.kin = kin
+        self.lower, self.upper = kin.array("lower"), kin.array("upper")
+        self.margin = kin.array("soft_margin")
+        self.caps = CausalCaps(kin.array("max_velocity"), kin.array("max_acceleration"), rate)
+        self.limited = 0  # samples the workspace pulled back so far
+
+    def run(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(targets, servo angles in the stage's joint order) for the samples `x`."""
+        x = soft_clamp(np.atleast_2d(np.asarray(x, dtype=float)), self.lower, self.upper, self.margin)
+        projection = self.kin.workspace.project(self.caps.run(x))
+        self.limited += int(projection.limited.sum())
+        return projection.targets, projection.joints
