@@ -38,6 +38,16 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
       fi ;;
   esac
   echo "installing dyadbot${extras:+[$extras]} into .venv" >&2
-  .venv/bin/python -m pip install -q -e ".${extras:+[$extras]}"
+  if ! .venv/bin/python -m pip install -q -e ".${extras:+[$extras]}"; then
+    case ",$extras," in
+      *,reachy,*)  # an optional vendor SDK must not stop the rest of the suite
+        extras="$(echo ",$extras," | sed 's/,reachy,/,/; s/^,//; s/,$//')"
+        stamp=".venv/.dyadbot-installed${extras:+-${extras//,/-}}"
+        echo "note: installing the reachy extra failed; installing dyadbot${extras:+[$extras]}" \
+             "without it (the Reachy Mini tests will skip)" >&2
+        .venv/bin/python -m pip install -q -e ".${extras:+[$extras]}" ;;
+      *) echo "error: installing dyadbot${extras:+[$extras]} failed" >&2; exit 1 ;;
+    esac
+  fi
   touch "$stamp"
 fi
