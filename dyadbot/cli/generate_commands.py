@@ -196,7 +196,7 @@ def cmd_variance(args) -> int:
     from dyadbot.generator import GenerationSettings, SamplingSettings, load_model
     from dyadbot.generator.calibrate import calibrate
     from dyadbot.generator.variance import describe
-    from dyadbot.training.manifest import MANIFEST_FILE, Manifest
+    from dyadbot.training.manifest import MANIFEST_FILE
 
     root = Path(args.model)
     if not (args.remove or args.data):
@@ -208,7 +208,7 @@ def cmd_variance(args) -> int:
     model = load_model(root)  # refuses a folder that is not a usable model
     if not os.access(root / MANIFEST_FILE, os.W_OK) or not os.access(root, os.W_OK):
         raise InputError(f"{root / MANIFEST_FILE}: not writable; copy the model folder first")
-    manifest = Manifest.load(root)
+    manifest = model.manifest
     if args.remove:
         manifest.variance = None
         manifest.save(root)

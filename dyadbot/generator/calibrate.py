@@ -23,7 +23,7 @@ from dyadbot.errors import InputError
 from dyadbot.generator.conversation import load_conversation
 from dyadbot.generator.engine import Engine, GenerationSettings
 from dyadbot.generator.features import normalise, person_features, speaking_flags
-from dyadbot.generator.model import GeneratorModel
+from dyadbot.generator.model import GeneratorModel, part_spans
 from dyadbot.generator.variance import DEFAULT_CAP, VarianceMeter
 from dyadbot.training.parts import part_features
 
@@ -41,8 +41,7 @@ def calibrate(model: GeneratorModel, data: str | os.PathLike, cap: float = DEFAU
                          f"words.json){why}; give a corpus made by `dyadbot corpus synth`")
     clips = clips[:max_clips] if max_clips else clips
     settings = dataclasses.replace(settings or GenerationSettings(), variance=False)
-    probe = Engine(model, settings)
-    spans = {k: probe.spans[k] for k in ("body", "hands")}
+    spans = {k: v for k, v in part_spans(model.stream_dims).items() if k in ("body", "hands")}
     end = spans["hands"][1]
     meter = VarianceMeter(spans)
     for clip in clips:
