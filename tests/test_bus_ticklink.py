@@ -99,6 +99,10 @@ def _scenarios(protocol: str, ids: list[int]) -> dict[str, bytes]:
          if protocol == "dynamixel2" else {})
 
 
+def _verdicts(bus) -> np.ndarray:
+    return np.array([bus.counters.timeouts, bus.counters.corrupt])
+
+
 @pytest.mark.parametrize("protocol", PROTOCOLS)
 def test_tick_replies_get_the_sdks_verdict(protocol):
     ids = [1, 2, 3]
@@ -107,14 +111,18 @@ def test_tick_replies_get_the_sdks_verdict(protocol):
         for name, replies in _scenarios(protocol, ids).items():
             def answer(replies=replies):
                 os.write(master, replies)
+            before = _verdicts(bus)
             sdk = bus.sync_read("present_position", ids, answer)
             sdk_errors = dict(bus.last_errors) if sdk is not None else None
+            sdk_counted = _verdicts(bus) - before
             written(master)
             sent = link.send(link.read_request)
             answer()
             fast = link.receive(sent)
             written(master)
             assert (None if fast is None else dict(zip(ids, fast, strict=True))) == sdk, name
+            # a missing reply is a timeout and a mangled one corrupt, on both paths
+            assert (_verdicts(bus) - before - sdk_counted).tolist() == sdk_counted.tolist(), name
             if sdk is not None:
                 assert link.errors == sdk_errors, name
         assert bus.counters.transactions > 0

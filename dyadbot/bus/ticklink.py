@@ -180,10 +180,12 @@ class TickLink:
             if out == "more":
                 chunk = self._read(fd, deadline)
                 if chunk is None:
-                    if buf:
-                        counters.corrupt += 1
-                    else:
+                    # only whole packets came: a servo's reply is missing (a timeout, as
+                    # the SDKs count it); bytes of a packet left over: a mangled reply
+                    if pos == len(buf):
                         counters.timeouts += 1
+                    else:
+                        counters.corrupt += 1
                     bus.drain()
                     return None
                 buf += chunk
