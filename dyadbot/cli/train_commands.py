@@ -70,17 +70,12 @@ def cmd_train_vqvae(args) -> int:
     output_dir(args.output, "run folder")
     from dyadbot.training import ddp, train_vqvae
     from dyadbot.training.loop import LoopSettings
-    from dyadbot.training.parts import VQ_STREAMS, stream
 
     cfg = _config(args)
     clips = _clips(args, audio=False)
     env = ddp.setup(args.device)
     try:
-        streams = VQ_STREAMS if args.stream == "all" else (args.stream,)
-        if args.stream == "all" and all(c.motion.speaking.all() for c in clips):
-            streams = tuple(s for s in VQ_STREAMS if stream(s).role == "speaker")
-            warnings.warn(f"{args.data}: speaker-only data (nobody listens), so only "
-                          f"{' and '.join(streams)} are trained", stacklevel=1)
+        streams = _vq_streams(args.data, clips) if args.stream == "all" else (args.stream,)
         for name in streams:
             run_dir = Path(args.output) / name if args.stream == "all" else Path(args.output)
             settings = LoopSettings.of(cfg, not args.no_progress, args.device)
@@ -91,6 +86,26 @@ def cmd_train_vqvae(args) -> int:
     finally:
         ddp.teardown(env)
     return 0
+
+
+def _vq_streams(data, clips) -> tuple[str, ...]:
+    """The streams `--stream all` trains: those some clip has data for (with a note if not all)."""
+    from dyadbot.training.parts import VQ_STREAMS, stream
+
+    if all(c.motion.speaking.all() or c.marker.speaker_only for c in clips):
+        streams = tuple(s for s in VQ_STREAMS if stream(s).role == "speaker")
+        warnings.warn(f"{data}: speaker-only data (nobody listens), so only "
+                      f"{' and '.join(streams)} are trained", stacklevel=2)
+    else:
+        streams = VQ_STREAMS
+    kept = tuple(s for s in streams if any(c.marker.carries(stream(s)) for c in clips))
+    if kept != streams:
+        left = [s for s in streams if s not in kept]
+        warnings.warn(f"{data}: clip.json marks the {' and '.join(sorted({stream(s).part for s in left}))} "
+                      f"of every clip absent, so {' and '.join(left)} are not trained", stacklevel=2)
+    if not kept:
+        raise InputError(f"--data {data}: no clip carries real data for any VQ stream (see clip.json)")
+    return kept
 
 
 def cmd_train_face(args) -> int:

@@ -4,7 +4,10 @@ Audio features are normalised with one `FeatureStats` fitted on the training seg
 (`fit_feature_stats`); a model picks its input columns with `content_columns`.
 
 Roles: a window of one person's motion is a *speaker* window when that person speaks in at
-least half of its frames, otherwise a *listener* window. Split: clips are held out whole when
+least half of its frames, otherwise a *listener* window. A clip's `ClipMarker` (clip.json)
+narrows that: a speaker-only clip never gives listener windows (every one of its windows is
+a speaker window for the speaker VQ-VAEs, `stream_windows`), and a part marked absent gives
+no windows to its streams. Split: clips are held out whole when
 `val_fraction × clips >= 1`; with fewer clips the last `val_fraction` of every clip is.
 Windows start every `hop` frames and never cross the split. Datasets return dicts of tensors
 and are deterministic per index (all randomness lives in the training step, under the
@@ -22,7 +25,7 @@ from torch.utils.data import Dataset
 
 from dyadbot.audio import FEATURE_NAMES, AudioFeatures, FeatureStats
 from dyadbot.errors import InputError
-from dyadbot.training.parts import part_features, stream
+from dyadbot.training.parts import PARTS, part_features, stream
 from dyadbot.training.sources import Clip
 
 UNKNOWN_IDENTITY = 0
@@ -67,10 +70,18 @@ def split_clips(clips: Sequence[Clip], val_fraction: float, seed: int) -> Split:
 
 
 def role_windows(clips: Sequence[Clip], segments: Sequence[Segment], role: str | None,
-                 seq_len: int, hop: int) -> list[tuple[int, int]]:
-    """(segment index, start frame) of every window whose person is in `role` (None: any)."""
+                 seq_len: int, hop: int, part: str | None = None) -> list[tuple[int, int]]:
+    """(segment index, start frame) of every window whose person is in `role` (None: any).
+
+    A speaker-only clip gives no listener windows; with `part`, a clip whose marker says
+    that part carries no real data gives none at all.
+    """
     out = []
     for s, seg in enumerate(segments):
+        marker = clips[seg.clip].marker
+        if (role == "listener" and marker.speaker_only) or (part is not None
+                                                            and part not in marker.parts):
+            continue
         speaking = clips[seg.clip].motion.speaking[seg.person]
         for start in range(seg.start, seg.end - seq_len + 1, hop):
             if role is not None:
@@ -128,11 +139,23 @@ def segment_part(clips: Sequence[Clip], seg: Segment, part: str, n_expr: int) ->
 
 
 def data_description(clips: Sequence[Clip], source: str = "") -> dict:
-    """What a model was trained on, for its checkpoint and the model manifest."""
+    """What a model was trained on, for its checkpoint and the model manifest.
+
+    Marked clips are counted only when there are any, so a corpus without clip.json is
+    described exactly as before markers were read.
+    """
     seconds = sum(c.n_frames / c.motion.fps for c in clips)
-    return {"source": source, "clips": len(clips), "hours": round(seconds / 3600, 4),
-            "people": len({n for c in clips for n in c.motion.names}),
-            "dyadic_clips": sum(c.motion.n_people == 2 for c in clips)}
+    out = {"source": source, "clips": len(clips), "hours": round(seconds / 3600, 4),
+           "people": len({n for c in clips for n in c.motion.names}),
+           "dyadic_clips": sum(c.motion.n_people == 2 for c in clips)}
+    speaker_only = sum(c.marker.speaker_only for c in clips)
+    if speaker_only:
+        out["speaker_only_clips"] = speaker_only
+    for part in PARTS:
+        missing = sum(part not in c.marker.parts for c in clips)
+        if missing:
+            out[f"clips_without_{part}"] = missing
+    return out
 
 
 def segment_features(feats: AudioFeatures, start: int, end: int) -> AudioFeatures:
@@ -185,9 +208,17 @@ class WindowDataset(Dataset):
 
 def stream_windows(clips: Sequence[Clip], segments: Sequence[Segment], stream_name: str,
                    n_expr: int, seq_len: int, hop: int) -> tuple[list[np.ndarray], list[tuple[int, int]]]:
-    """A stream's per-segment feature arrays and its role windows."""
+    """A stream's per-segment feature arrays and its role windows.
+
+    A speaker-only clip gives every window to the speaker streams (its person has no other
+    role) and none to the listener streams; a clip without real data for the stream's part
+    gives none.
+    """
     st = stream(stream_name)
-    windows = role_windows(clips, segments, st.role, seq_len, hop)
+    windows = []
+    for i, seg in enumerate(segments):
+        role = None if st.role == "speaker" and clips[seg.clip].marker.speaker_only else st.role
+        windows += [(i, a) for _, a in role_windows(clips, [seg], role, seq_len, hop, st.part)]
     used = sorted({s for s, _ in windows})
     arrays = [segment_part(clips, seg, st.part, n_expr) if i in used else
               np.zeros((0, 0), np.float32) for i, seg in enumerate(segments)]

@@ -41,10 +41,16 @@ from dyadbot.training.curves import CurveLog, plot_curves
 
 @dataclass
 class StepResult:
-    """What a task's step returns: the loss to back-propagate and scalar metrics to log."""
+    """What a task's step returns: the loss to back-propagate and scalar metrics to log.
+
+    `weights` optionally says how many items a metric averages over in this step (default
+    1): a logged value is the weighted mean over the steps of its interval, NaN when every
+    weight was 0 (a masked stream no window of the interval carried).
+    """
 
     loss: torch.Tensor
     metrics: dict[str, float] = field(default_factory=dict)
+    weights: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass
@@ -195,6 +201,7 @@ def train(task: TrainTask, run_dir: Path, settings: LoopSettings, resume: bool =
     saved: Path | None = resume_from
     bar = _progress(settings.progress and env.is_main, start, total, task.kind)
     acc: dict[str, float] = {}
+    weight: dict[str, float] = {}
     n_acc, t0 = 0, time.perf_counter()
     for step in range(start, total):
         batch = to_device(default_collate([task.dataset[i] for i in order.indices(step)]),
@@ -211,12 +218,15 @@ def train(task: TrainTask, run_dir: Path, settings: LoopSettings, resume: bool =
         opt.step()
         sched.step()
         for k, v in {"loss": float(out.loss.detach()), **out.metrics}.items():
-            acc[k] = acc.get(k, 0.0) + v
+            w = out.weights.get(k, 1.0)
+            acc[k] = acc.get(k, 0.0) + (v * w if w != 1.0 else v)
+            weight[k] = weight.get(k, 0.0) + w
         n_acc += 1
         done = step + 1
         last = done == total
         if done % settings.log_every == 0 or last:
-            metrics = ddp.mean_across({k: v / n_acc for k, v in acc.items()}, env)
+            metrics = ddp.mean_across({k: v / weight[k] if weight[k] > 0 else math.nan
+                                       for k, v in acc.items()}, env)
             if "resets" in metrics:  # a count: report the sum over the interval
                 metrics["resets"] *= n_acc
             metrics["lr"] = sched.get_last_lr()[0]
@@ -224,7 +234,7 @@ def train(task: TrainTask, run_dir: Path, settings: LoopSettings, resume: bool =
             if env.is_main:
                 train_log.append({"step": done, **metrics})
                 bar.set_postfix(loss=f"{metrics['loss']:.4f}")
-            acc, n_acc, t0 = {}, 0, time.perf_counter()
+            acc, weight, n_acc, t0 = {}, {}, 0, time.perf_counter()
         if task.evaluate is not None and (done % settings.val_every == 0 or last):
             if env.is_main:
                 val = _evaluate(task, model)

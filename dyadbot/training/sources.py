@@ -8,10 +8,13 @@
   - a folder of motion `.npz` files without audio, or one such file (any format
     `dyadbot.importers.load_motion` reads): motion only, enough for the VQ-VAEs.
 A clip that cannot be used (missing, unreadable, silent, mono for two people, audio and
-motion lengths apart, wrong frame rate) is skipped with one `SkippedClip` warning; after
+motion lengths apart, wrong frame rate, a malformed clip.json) is skipped with one
+`SkippedClip` warning; after
 the folder one `CorpusSkipSummary` warning gives the count. No usable clip is an
 `InputError`. Audio features are computed per person (channel p, that person's words) and
 can be cached in a folder, keyed by the files' size and time and the FeatureConfig.
+Every clip carries a `ClipMarker` (`marker.py`): what its clip.json says about roles and
+parts (`dyadbot data` writes one), speaker-only for BEAT2 folders, `PLAIN` otherwise.
 """
 
 from __future__ import annotations
@@ -36,6 +39,13 @@ from dyadbot.corpus import (
 )
 from dyadbot.errors import InputError
 from dyadbot.motion import DyadMotion
+from dyadbot.training.marker import (
+    PLAIN,
+    ClipMarker,
+    ClipMarkerError,
+    marker_for_roles,
+    read_marker,
+)
 
 
 @dataclass(frozen=True)
@@ -48,12 +58,14 @@ class ClipSource:
 
 @dataclass(frozen=True, eq=False)
 class Clip:
-    """One clip in memory: its motion and, when loaded, one AudioFeatures per person."""
+    """One clip in memory: its motion, when loaded one AudioFeatures per person, and its
+    marker (which roles and parts it may train)."""
 
     name: str
     motion: DyadMotion
     features: tuple[AudioFeatures, ...] | None = None
     source: ClipSource | None = field(default=None, repr=False)
+    marker: ClipMarker = PLAIN
 
     @property
     def n_frames(self) -> int:
@@ -153,14 +165,20 @@ def _with_features(cc: CorpusClip, kind: str, audio: bool, cfg: FeatureConfig,
         _skip(where, f"motion is at {cc.motion.fps:g} fps but features are at {cfg.fps:g} fps; "
                      "resample the motion")
         return None
+    try:
+        marker = (read_marker(cc.folder, cc.motion.n_people) if kind == "corpus"
+                  else marker_for_roles(cc.roles))
+    except ClipMarkerError as e:
+        _skip(where, str(e))
+        return None
     if not audio:
-        return Clip(cc.name, cc.motion, None, src)
+        return Clip(cc.name, cc.motion, None, src, marker)
     try:
         feats = tuple(_features(cc, src, p, cfg, cache_dir) for p in range(cc.motion.n_people))
     except AudioError as e:
         _skip(where, f"audio features failed ({e})")
         return None
-    return Clip(cc.name, cc.motion, feats, src)
+    return Clip(cc.name, cc.motion, feats, src, marker)
 
 
 def _features(cc: CorpusClip, src: ClipSource, person: int, cfg: FeatureConfig,

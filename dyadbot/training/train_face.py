@@ -1,4 +1,8 @@
-"""`dyadbot train face`: the speaker face regressor on speaker windows with their audio."""
+"""`dyadbot train face`: the speaker face regressor on speaker windows with their audio.
+
+Clips whose clip.json marks the face absent (Seamless: zero expressions, jaw at rest) give
+no windows: the regressor would learn a still, closed face.
+"""
 
 from __future__ import annotations
 
@@ -56,16 +60,18 @@ def face_task(cfg: TrainConfig, clips: Sequence[Clip], data_note: str = "",
     def id_of(segments):
         return [ids.id(clips[s.clip].motion.names[s.person]) for s in segments]
 
-    windows = role_windows(clips, split.train, "speaker", f.seq_len, f.hop)
+    windows = role_windows(clips, split.train, "speaker", f.seq_len, f.hop, part="face")
     if not windows:
-        raise InputError(f"no speaker windows of {f.seq_len} frames in the training clips; "
-                         "check the 'speaking' flags or lower face.seq_len")
+        raise InputError(f"no speaker windows of {f.seq_len} frames with a real face in the "
+                         "training clips; check the 'speaking' flags and clip.json's \"face\", "
+                         "or lower face.seq_len")
     train_fields = fields(split.train)
     used = sorted({s for s, _ in windows})
     target = MotionStats.fit([train_fields["motion"][s] for s in used])
     dataset = WindowDataset(train_fields, windows, f.seq_len, [s.start for s in split.train],
                             id_of(split.train))
-    val_windows = role_windows(clips, split.val, "speaker", f.seq_len, f.seq_len)[:MAX_VAL_WINDOWS]
+    val_windows = role_windows(clips, split.val, "speaker", f.seq_len, f.seq_len,
+                               part="face")[:MAX_VAL_WINDOWS]
     val_batch = None
     if val_windows:
         vds = WindowDataset(fields(split.val), val_windows, f.seq_len,

@@ -7,12 +7,18 @@ listener body, hands and face of the other), and the speaker's channel gives the
 features (normalised with statistics fitted on the training clips; the style encoder reads
 the normalised mel columns). Windows are `block_size // 5` steps long and start every
 `HOP_STEPS` steps. Training runs on the shared loop (`loop.train`): seeded, resumable, DDP.
+
+A speaker-only clip (clip.json, `marker.py`) gives the same speaker windows of its one
+person with no listener: its listener streams are *absent*, as is the face stream of a clip
+whose face is marked absent. Absent streams are fed as the model's absent token and masked
+out of the loss (`transformer.stream_loss`); the listener identity is 0 (unknown). A corpus
+without absent streams trains exactly as before (no absent token, the same bytes).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +30,7 @@ from dyadbot.errors import InputError
 from dyadbot.training import checkpoint as ck
 from dyadbot.training.config import TrainConfig
 from dyadbot.training.data import (
+    UNKNOWN_IDENTITY,
     IdentityTable,
     Segment,
     content_columns,
@@ -79,10 +86,16 @@ class TokenClip:
     speaker_id: int
     listener_id: int
     starts: tuple[int, ...] = ()  # window start steps; empty: every HOP_STEPS steps
+    present: tuple[bool, ...] = (True,) * len(TOKEN_ORDER)  # streams with real codes
+
+    @property
+    def complete(self) -> bool:
+        return all(self.present)
 
 
 class TokenWindows(Dataset):
-    """Fixed windows of `steps` steps: {codes, features, mel, speaker_id, listener_id}."""
+    """Fixed windows of `steps` steps: {codes, features, mel, speaker_id, listener_id,
+    present}."""
 
     def __init__(self, clips: Sequence[TokenClip], steps: int, window: int,
                  hop: int = HOP_STEPS):
@@ -105,12 +118,19 @@ class TokenWindows(Dataset):
                 "features": torch.from_numpy(clip.features[frames].astype(np.float32)),
                 "mel": torch.from_numpy(clip.mel[frames].astype(np.float32)),
                 "speaker_id": torch.tensor(clip.speaker_id, dtype=torch.long),
-                "listener_id": torch.tensor(clip.listener_id, dtype=torch.long)}
+                "listener_id": torch.tensor(clip.listener_id, dtype=torch.long),
+                "present": torch.tensor(clip.present, dtype=torch.bool)}
 
 
 def token_task(model_cfg: ChainConfig, optim, train_data: Sequence[TokenClip],
                val_data: Sequence[TokenClip] = (), meta: Mapping | None = None) -> TrainTask:
-    """The TrainTask of the chain transformer on ready-made token clips."""
+    """The TrainTask of the chain transformer on ready-made token clips.
+
+    Token clips that lack streams need a model with `absent_token`.
+    """
+    if not model_cfg.absent_token and not all(c.complete for c in [*train_data, *val_data]):
+        raise InputError("some token clips lack streams; the chain model needs "
+                         "ChainConfig(absent_token=True) to be fed them")
     w = model_cfg.condition.window
     dataset = TokenWindows(train_data, model_cfg.block_steps, w)
     val_batch = None
@@ -119,10 +139,15 @@ def token_task(model_cfg: ChainConfig, optim, train_data: Sequence[TokenClip],
         val_batch = default_collate([vds[i] for i in range(min(len(vds), MAX_VAL_WINDOWS))])
 
     def step(model, batch) -> StepResult:
+        present = batch["present"]
         logits = model(batch["codes"], batch["features"], batch["speaker_id"],
-                       batch["listener_id"], batch["mel"])  # through DDP, if any
-        loss, metrics = stream_loss(logits, batch["codes"])
-        return StepResult(loss, metrics)
+                       batch["listener_id"], batch["mel"], present)  # through DDP, if any
+        loss, metrics = stream_loss(logits, batch["codes"], present)
+        if bool(present.all()):
+            return StepResult(loss, metrics)
+        carried = present.sum(dim=0).tolist()  # windows per stream: the metrics' weights
+        return StepResult(loss, metrics, {f"ce_{TOKEN_ORDER[s]}": float(carried[s])
+                                          for s in logits})
 
     def evaluate(model) -> dict[str, float]:
         if val_batch is None:
@@ -137,13 +162,29 @@ def token_task(model_cfg: ChainConfig, optim, train_data: Sequence[TokenClip],
 
 
 def evaluate_tokens(model: ChainGenerator, batch: Mapping[str, torch.Tensor]) -> dict[str, float]:
-    """Validation cross-entropy and teacher-forced top-1 accuracy, overall and per stream."""
-    logits = unwrap(model)(batch["codes"], batch["features"], batch["speaker_id"],
-                           batch["listener_id"], batch["mel"])
-    loss, per = stream_loss(logits, batch["codes"])
-    out = {"val_loss": float(loss), **{f"val_{k}": v for k, v in per.items()}}
-    acc = [float((lg.argmax(-1) == batch["codes"][:, :, s]).float().mean())
-           for s, lg in logits.items()]
+    """Validation cross-entropy and teacher-forced top-1 accuracy, overall and per stream.
+
+    With absent streams (`present`), each stream is scored on the windows that carry it;
+    a stream no validation window carries has no `val_ce_<stream>` and no accuracy.
+    """
+    present = batch.get("present")
+    codes = batch["codes"]
+    logits = unwrap(model)(codes, batch["features"], batch["speaker_id"],
+                           batch["listener_id"], batch["mel"], present)
+    loss, per = stream_loss(logits, codes, present)
+    carried = {s: None if present is None or bool(present[:, s].all()) else present[:, s]
+               for s in logits}  # None: every window carries the stream
+    scored = [s for s in sorted(logits) if carried[s] is None or bool(carried[s].any())]
+    out = {"val_loss": float(loss),
+           **{f"val_ce_{TOKEN_ORDER[s]}": per[f"ce_{TOKEN_ORDER[s]}"] for s in scored}}
+    acc = []
+    for s, lg in logits.items():
+        hit = lg.argmax(-1) == codes[:, :, s]
+        if carried[s] is not None:
+            if not bool(carried[s].any()):
+                continue
+            hit = hit[carried[s]]
+        acc.append(float(hit.float().mean()))
     out["val_acc"] = float(np.mean(acc))
     return out
 
@@ -153,33 +194,39 @@ def evaluate_tokens(model: ChainGenerator, batch: Mapping[str, torch.Tensor]) ->
 def tokenize(clips: Sequence[Clip], segments: Sequence[Segment], vqs: Mapping[str, torch.nn.Module],
              stats: FeatureStats, feature_names: Sequence[str], ids: IdentityTable,
              n_expr: int, steps: int, window: int) -> list[TokenClip]:
-    """Token clips of every two-person segment pairing in which the speaker speaks."""
+    """Token clips of every segment pairing in which the speaker speaks: both pairings of a
+    two-person clip, the one person of a speaker-only clip (listener streams absent)."""
     cols, mel_cols = content_columns(stats, feature_names), content_columns(stats, ["mel"])
     by_clip: dict[int, dict[int, Segment]] = {}
     for seg in segments:
         by_clip.setdefault(seg.clip, {})[seg.person] = seg
     out = []
     for c, people in sorted(by_clip.items()):
-        if len(people) != 2 or clips[c].features is None:
+        clip = clips[c]
+        solo = clip.marker.speaker_only
+        if len(people) != (1 if solo else 2) or clip.features is None:
             continue
-        for p, q in ((0, 1), (1, 0)):
+        present = tuple(clip.marker.carries(stream(name)) for name in TOKEN_ORDER)
+        for p, q in ((0, None),) if solo else ((0, 1), (1, 0)):
             seg = people[p]
             n = (seg.end - seg.start) // window * window
             if n < steps * window:
                 continue
             seg = Segment(seg.clip, seg.person, seg.start, seg.start + n)
-            other = Segment(seg.clip, q, seg.start, seg.end)
             starts = tuple((s - seg.start) // window for _, s in
                            role_windows(clips, [seg], "speaker", steps * window, HOP_STEPS * window))
             if not starts:
                 continue
-            codes = np.stack([_encode(vqs[name], clips, seg if stream(name).role == "speaker"
-                                      else other, stream(name).part, n_expr)
-                              for name in TOKEN_ORDER], axis=1)
-            full = stats.apply(segment_features(clips[c].features[p], seg.start, seg.end))
-            names = clips[c].motion.names
+            who = {"speaker": seg, "listener": None if q is None else
+                   Segment(seg.clip, q, seg.start, seg.end)}
+            codes = np.stack([_encode(vqs[name], clips, who[stream(name).role], stream(name).part,
+                                      n_expr) if present[k] else np.zeros(n // window, np.int64)
+                              for k, name in enumerate(TOKEN_ORDER)], axis=1)
+            full = stats.apply(segment_features(clip.features[p], seg.start, seg.end))
+            names = clip.motion.names
+            listener = UNKNOWN_IDENTITY if q is None else ids.id(names[q])
             out.append(TokenClip(codes, full[:, cols], full[:, mel_cols], ids.id(names[p]),
-                                 ids.id(names[q]), starts))
+                                 listener, starts, present))
     return out
 
 
@@ -231,9 +278,16 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
     args = (stats, cfg.transformer.features, ids, cfg.n_expr, mcfg.block_steps, windows.pop())
     train_data = tokenize(clips, split.train, vqs, *args)
     if not train_data:
-        raise InputError(f"no speaker windows of {mcfg.block_steps} steps in two-person "
-                         "training clips; the transformer needs dyadic clips with audio")
+        raise InputError(f"no speaker windows of {mcfg.block_steps} steps in two-person or "
+                         "speaker-only training clips; the transformer needs clips with audio")
+    untaught = [name for k, name in enumerate(TOKEN_ORDER) if not any(c.present[k] for c in train_data)]
+    if untaught:
+        raise InputError(f"no training clip carries {', '.join(untaught)} (speaker-only clips have "
+                         "no listener; clip.json may mark a part absent), so the transformer would "
+                         "never learn it; add two-person clips with that data")
     val_data = tokenize(clips, split.val, vqs, *args)
+    if not all(c.complete for c in [*train_data, *val_data]):
+        mcfg = replace(mcfg, absent_token=True)
     meta = {"config": cfg.to_dict(), "features": list(cfg.transformer.features),
             "feature_stats": stats.to_dict(),
             "feature_config": (feature_config or FeatureConfig()).to_dict(),
@@ -241,8 +295,16 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
             "vq": {s: {"run": str(vq_paths[s]), "codebook": codebook_fingerprint(vqs[s])}
                    for s in TOKEN_ORDER},
             "data": {**data_description(clips, data_note), "train_pairings": len(train_data),
-                     "val_pairings": len(val_data), "val_clips": list(split.val_clips)}}
+                     "val_pairings": len(val_data), "val_clips": list(split.val_clips),
+                     **_masked_pairings(train_data)}}
     return token_task(mcfg, cfg.transformer.optim, train_data, val_data, meta)
+
+
+def _masked_pairings(data: Sequence[TokenClip]) -> dict[str, int]:
+    """How many training pairings lack each stream (nothing when none lacks any)."""
+    lacking = {f"pairings_without_{name}": sum(not c.present[k] for c in data)
+               for k, name in enumerate(TOKEN_ORDER)}
+    return {k: v for k, v in lacking.items() if v}
 
 
 def run(cfg: TrainConfig, clips: Sequence[Clip], run_dir: Path, settings: LoopSettings,

@@ -1,4 +1,8 @@
-"""`dyadbot train vqvae`: one stream's VQ-VAE on role windows of the training clips."""
+"""`dyadbot train vqvae`: one stream's VQ-VAE on role windows of the training clips.
+
+Windows follow the clips' markers (`data.stream_windows`): a speaker-only clip trains only
+the speaker streams, on all of its windows; a part marked absent trains none of its streams.
+"""
 
 from __future__ import annotations
 
@@ -39,8 +43,9 @@ def vqvae_task(cfg: TrainConfig, clips: Sequence[Clip], stream_name: str,
     arrays, windows = stream_windows(clips, split.train, stream_name, cfg.n_expr, v.seq_len, v.hop)
     used = sorted({s for s, _ in windows})
     if not used:
-        raise InputError(f"no {st.role} windows of {v.seq_len} frames in the training clips; "
-                         "check the 'speaking' flags of the motion or lower vq.seq_len")
+        raise InputError(f"no {st.role} windows of {v.seq_len} frames with real {st.part} data in "
+                         "the training clips; check the 'speaking' flags of the motion and "
+                         "clip.json (speaker-only clips have no listener), or lower vq.seq_len")
     stats = MotionStats.fit([arrays[s] for s in used])
     offsets = [seg.start for seg in split.train]
     dataset = WindowDataset({"motion": arrays}, windows, v.seq_len, offsets)

@@ -11,6 +11,11 @@ other tables (see `layouts_for` and docs/chain-transformer.md).
 All streams share one vocabulary: stream s's code c is token `offsets[s] + c`; the extra id
 `bos_id` is the begin token. The head is one linear layer over the whole vocabulary; the
 logits for stream s are its columns `offsets[s] : offsets[s] + codebook_sizes[s]`.
+
+Training windows may lack streams (a speaker-only clip has no listener; a clip may have no
+real face): `present` (B, 5) says which streams a window carries. An absent stream's
+tokens are fed as the input-only id `absent_id` (one more embedding row, present when
+`ChainConfig.absent_token`; the runtime never feeds it) and left out of `stream_loss`.
 """
 
 from __future__ import annotations
@@ -146,6 +151,7 @@ class ChainConfig:
     dropout: float = 0.1
     variant: str = "full"  # or an ablation: no-chain | no-speaker-listener-chain | split
     condition: ConditionConfig = field(default_factory=ConditionConfig)
+    absent_token: bool = False  # an input id for streams a training window lacks
 
     def __post_init__(self) -> None:
         if self.d_model % self.n_heads:
@@ -179,9 +185,24 @@ class ChainConfig:
     def bos_id(self) -> int:
         return self.vocab_size
 
+    @property
+    def absent_id(self) -> int:
+        """Input id of an absent stream's token (only with `absent_token`)."""
+        return self.vocab_size + 1
+
+    @property
+    def n_input_ids(self) -> int:
+        """Rows of the token embedding: the vocabulary, BOS and (maybe) the absent id."""
+        return self.vocab_size + 1 + int(self.absent_token)
+
     def to_dict(self) -> dict:
+        """JSON-ready fields; `absent_token` only when set, so a model without it is
+        described (checkpoint meta, manifest) exactly as before the field existed."""
         from dataclasses import asdict
-        return asdict(self)
+        out = asdict(self)
+        if not self.absent_token:
+            del out["absent_token"]
+        return out
 
     @classmethod
     def from_dict(cls, data: dict) -> ChainConfig:
@@ -238,7 +259,7 @@ class ChainTransformer(nn.Module):
     def __init__(self, cfg: ChainConfig, layout: StreamLayout):
         super().__init__()
         self.cfg, self.layout = cfg, layout
-        self.tok = nn.Embedding(cfg.vocab_size + 1, cfg.d_model)  # + BOS
+        self.tok = nn.Embedding(cfg.n_input_ids, cfg.d_model)  # + BOS (+ absent)
         self.slot = nn.Embedding(layout.n_slots, cfg.d_model)
         self.step_pos = nn.Embedding(cfg.block_steps, cfg.d_model)
         self.blocks = nn.ModuleList(_Block(cfg) for _ in range(cfg.n_layers))
@@ -303,11 +324,21 @@ class ChainTransformer(nn.Module):
 
     # --- stream tokens ↔ sequence ---------------------------------------------------------
 
-    def content_ids(self, codes: torch.Tensor) -> torch.Tensor:
-        """(B,T,5) codes in TOKEN_ORDER → (B, T*n_slots) content token ids."""
+    def content_ids(self, codes: torch.Tensor, present: torch.Tensor | None = None
+                    ) -> torch.Tensor:
+        """(B,T,5) codes in TOKEN_ORDER → (B, T*n_slots) content token ids.
+
+        With `present` (B,5) bool, an absent stream's codes become `absent_id` (a lag-1
+        slot still carries BOS at step 0: nothing came before either way).
+        """
         b, t, _ = codes.shape
         off = torch.tensor(self.cfg.offsets, device=codes.device)
         ids = codes + off
+        if present is not None and not bool(present.all()):
+            if not self.cfg.absent_token:
+                raise InputError("a window lacks streams but the model has no absent token; "
+                                 "build it with ChainConfig(absent_token=True)")
+            ids = torch.where(present[:, None, :], ids, self.cfg.absent_id)
         bos = torch.full((b, 1, N_STREAMS), self.cfg.bos_id, device=codes.device,
                          dtype=codes.dtype)
         prev = torch.cat([bos, ids[:, :-1]], dim=1)
@@ -339,28 +370,54 @@ class ChainGenerator(nn.Module):
         mel = features[..., : self.cfg.condition.n_mels] if mel is None else mel
         return self.conditioner(features, self.style_encoder(mel), speaker_id, listener_id)
 
-    def logits(self, codes: torch.Tensor, cond: torch.Tensor) -> dict[int, torch.Tensor]:
-        """Teacher-forced logits: (B,T,5) codes, (B,T,d) step conditioning → {stream: logits}."""
+    def logits(self, codes: torch.Tensor, cond: torch.Tensor,
+               present: torch.Tensor | None = None) -> dict[int, torch.Tensor]:
+        """Teacher-forced logits: (B,T,5) codes, (B,T,d) step conditioning, optional
+        (B,5) present streams → {stream: logits}."""
         out: dict[int, torch.Tensor] = {}
         for net in self.stages:
             c = cond.repeat_interleave(net.layout.n_slots, dim=1)
-            out.update(net.stream_logits(net(net.content_ids(codes), c)))
+            out.update(net.stream_logits(net(net.content_ids(codes, present), c)))
         return out
 
     def forward(self, codes: torch.Tensor, features: torch.Tensor, speaker_id: torch.Tensor,
-                listener_id: torch.Tensor, mel: torch.Tensor | None = None
-                ) -> dict[int, torch.Tensor]:
+                listener_id: torch.Tensor, mel: torch.Tensor | None = None,
+                present: torch.Tensor | None = None) -> dict[int, torch.Tensor]:
         """End to end (what DDP wraps): codes (B,T,5) and features (B,4T,F) → {stream: logits}."""
-        return self.logits(codes, self.condition(features, speaker_id, listener_id, mel))
+        return self.logits(codes, self.condition(features, speaker_id, listener_id, mel), present)
 
 
-def stream_loss(logits: dict[int, torch.Tensor], codes: torch.Tensor
+def stream_loss(logits: dict[int, torch.Tensor], codes: torch.Tensor,
+                present: torch.Tensor | None = None
                 ) -> tuple[torch.Tensor, dict[str, float]]:
-    """Mean over streams of each stream's code cross-entropy; per-stream values by name."""
+    """Mean over streams of each stream's code cross-entropy; per-stream values by name.
+
+    With `present` (B,5) bool, a stream's cross-entropy is its mean over the windows that
+    carry it, exactly 0 (and no gradient) when none does; the total still divides by the
+    number of streams, so each stream keeps its weight whatever the batch holds. Without
+    `present`, or when every window carries every stream, the plain mean is computed as
+    it always was (the same bytes).
+    """
+    if present is not None and not bool(present.all()):
+        return _masked_stream_loss(logits, codes, present)
     per = {TOKEN_ORDER[s]: F.cross_entropy(lg.reshape(-1, lg.shape[-1]),
                                            codes[:, :, s].reshape(-1))
            for s, lg in sorted(logits.items())}
     total = torch.stack(list(per.values())).mean()
+    return total, {f"ce_{k}": float(v.detach()) for k, v in per.items()}
+
+
+def _masked_stream_loss(logits: dict[int, torch.Tensor], codes: torch.Tensor,
+                        present: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
+    per = {}
+    for s, lg in sorted(logits.items()):
+        ce = F.cross_entropy(lg.reshape(-1, lg.shape[-1]), codes[:, :, s].reshape(-1),
+                             reduction="none").view(codes.shape[0], -1)
+        # multiplying by 0 (not dropping the rows) keeps every parameter in the graph, as
+        # DDP needs, while giving the absent tokens exactly zero loss and gradient
+        weight = present[:, s].to(ce.dtype)[:, None].expand_as(ce)
+        per[TOKEN_ORDER[s]] = (ce * weight).sum() / weight.sum().clamp_min(1.0)
+    total = torch.stack(list(per.values())).sum() / len(per)
     return total, {f"ce_{k}": float(v.detach()) for k, v in per.items()}
 
 
