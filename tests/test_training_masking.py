@@ -99,7 +99,7 @@ def test_a_speaker_only_clip_never_gives_listener_windows(mixed, beat2_clip):
     seq, hop = 64, 8
     quiet = [a for a in range(0, clips[b].n_frames - seq + 1, hop) if speaking[a:a + seq].mean() < 0.5]
     assert quiet, "the recording must hold listening windows for this test to mean anything"
-    for name in VQ_STREAMS:
+    for name in sorted(VQ_STREAMS, key=lambda n: stream(n).role != "listener"):
         _, windows = stream_windows(clips, split.train, name, 10, seq, hop)
         mine = [a for s, a in windows if s == seg]
         if stream(name).role == "listener":
@@ -342,9 +342,9 @@ def test_a_mixed_corpus_trains_exports_and_generates_through_the_cli(mixed, tmp_
 
 def test_plain_clips_give_the_windows_of_the_speaking_rule(mixed, tmp_path):
     """Clips without clip.json (and clips whose clip.json says two people, every part) keep
-    the speaking rule; a run on them takes the unmasked path. This guards the unchanged
-    behaviour; it holds on the old code too (the byte-identity against the previous commit
-    was checked outside the suite, docs/training.md)."""
+    the speaking rule and train the same bytes. A guard of unchanged behaviour: the windows
+    part holds on the old code too (byte-identity against the previous commit was checked
+    outside the suite, docs/training.md)."""
     clips = _clips(mixed)
     plain = [c for c in clips if c.name in ("clip000", "clip001")]
     split = split_clips(plain, 0.0, 0)
