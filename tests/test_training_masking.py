@@ -386,3 +386,26 @@ def test_the_real_beat2_clip_converts_to_speaker_only_training_data(beat2_npz, t
             assert windows == []
         else:
             assert len(windows) == sum(len(range(0, c.n_frames - 63, 8)) for c in clips)
+
+
+@pytest.mark.slow
+def test_torchrun_trains_the_split_transformer_on_a_mixed_corpus(mixed, tmp_path):
+    """Two processes (gloo) on the mixed corpus: masked batches keep every parameter in the
+    graph (the `split` listener stage may get an all-zero gradient), as DDP needs."""
+    import os
+    import subprocess
+    import sys
+
+    assert main(["train", "vqvae", "--stream", "all", "--config", "tiny", "--data", str(mixed),
+                 "-o", str(tmp_path / "vq"), "--steps", "2", "--no-progress"]) == 0
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--standalone",
+           "-m", "dyadbot.cli.main", "train", "transformer", "--config", "tiny",
+           "--set", "ablation=split", "--set", "log_every=2", "--data", str(mixed),
+           "--vq", str(tmp_path / "vq"), "-o", str(tmp_path / "t"), "--steps", "4",
+           "--device", "cpu", "--no-progress"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    c = ck.load(tmp_path / "t")
+    assert c.step == 4 and len(c.rng) == 2 and c.meta["chain_config"]["absent_token"] is True
+    assert all(math.isfinite(r["loss"]) for r in read_curve(tmp_path / "t" / "train.csv"))
