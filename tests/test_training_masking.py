@@ -409,3 +409,44 @@ def test_torchrun_trains_the_split_transformer_on_a_mixed_corpus(mixed, tmp_path
     c = ck.load(tmp_path / "t")
     assert c.step == 4 and len(c.rng) == 2 and c.meta["chain_config"]["absent_token"] is True
     assert all(math.isfinite(r["loss"]) for r in read_curve(tmp_path / "t" / "train.csv"))
+
+
+def test_masked_training_is_seeded_and_resumes_bit_for_bit(tmp_path):
+    """Token clips with and without listeners: the same seed gives the same weights, and
+    10 steps + --resume + 10 equal 20 straight (the absent token and masked loss included)."""
+    from dyadbot.training.loop import LoopSettings, train
+    from dyadbot.training.train_transformer import TokenClip, chain_config, token_task
+
+    cfg = load_config("tiny", ["ckpt_every=10", "log_every=5", "val_every=10",
+                               "transformer.optim.steps=20"])
+    mcfg = ChainConfig.from_dict({**chain_config(cfg, feature_dim=6, n_identities=2, codebook_size=8,
+                                                 n_mels=5).to_dict(), "absent_token": True})
+    rng = np.random.default_rng(0)
+
+    def clip(solo: bool) -> TokenClip:
+        codes = rng.integers(0, 8, (12, 5))
+        if solo:
+            codes[:, list(LISTENER_STREAMS)] = 0
+        return TokenClip(codes, rng.normal(size=(48, 6)).astype(np.float32),
+                         rng.normal(size=(48, 5)).astype(np.float32), 1, 0 if solo else 2,
+                         present=tuple(SPEAKER_ONLY_ROW) if solo else (True,) * 5)
+
+    data = [clip(False), clip(True), clip(False), clip(True)]
+
+    def run(folder: Path, resume: bool = False):
+        task = token_task(mcfg, cfg.transformer.optim, data, data[:2])
+        return train(task, folder, LoopSettings.of(cfg, progress=False), resume=resume)
+
+    straight, again = run(tmp_path / "a"), run(tmp_path / "c")
+    (tmp_path / "b" / "checkpoints").mkdir(parents=True)
+    shutil.copy(tmp_path / "a" / "checkpoints" / "step_0000010.pt", tmp_path / "b" / "checkpoints")
+    resumed = run(tmp_path / "b", resume=True)
+    for other in (again, resumed):
+        for k, v in straight.model.state_dict().items():
+            assert torch.equal(v, other.model.state_dict()[k]), k
+    rows = read_curve(tmp_path / "a" / "train.csv")
+    assert all(math.isfinite(r["ce_listener_body"]) and r["ce_listener_body"] > 0 for r in rows)
+    assert "val_ce_listener_face" in straight.val  # scored on the window that has a listener
+    with pytest.raises(Exception, match="absent_token"):
+        token_task(ChainConfig.from_dict({**mcfg.to_dict(), "absent_token": False}),
+                   cfg.transformer.optim, data)

@@ -219,7 +219,7 @@ def train(task: TrainTask, run_dir: Path, settings: LoopSettings, resume: bool =
         sched.step()
         for k, v in {"loss": float(out.loss.detach()), **out.metrics}.items():
             w = out.weights.get(k, 1.0)
-            acc[k] = acc.get(k, 0.0) + (v * w if w != 1.0 else v)
+            acc[k] = acc.get(k, 0.0) + v * w  # w = 1: exactly v, as before weights existed
             weight[k] = weight.get(k, 0.0) + w
         n_acc += 1
         done = step + 1
