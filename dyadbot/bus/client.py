@@ -184,14 +184,14 @@ class BusClient:
             self.done.set()
             return
         parts, unsafe = [], []
-        for robot in self.spec.robots:
-            port = self.spec.ports[robot.name]
+        for key, robot in self.spec.units:
+            port = self.spec.ports[key]
             off, unanswered, error = torque_off_after_crash(robot, port, self.spec.timeout_ms)
-            parts.append(f"{robot.name} {len(off)}/{len(off) + len(unanswered)}")
+            parts.append(f"{key} {len(off)}/{len(off) + len(unanswered)}")
             if unanswered:
-                unsafe.append(f"{robot.name} servos {', '.join(map(str, unanswered))}"
+                unsafe.append(f"{key} servos {', '.join(map(str, unanswered))}"
                               + (f" ({error})" if error else ""))
-            self.results[robot.name] = RobotResult(robot.name, port, stop_mode="torque off",
+            self.results[key] = RobotResult(key, port, stop_mode="torque off",
                                                    stop_reason="the bus process died", fault=message,
                                                    fault_time=time.monotonic(), stop_time=time.monotonic(),
                                                    torque_off=off, unanswered=unanswered)

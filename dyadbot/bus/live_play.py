@@ -29,6 +29,7 @@ from dyadbot.bus.session import FeedPlan, SessionSpec
 from dyadbot.bus.stop import HOLD
 from dyadbot.bus.streamer import RobotResult
 from dyadbot.robot import RobotDescription
+from dyadbot.seats import seat_keys
 
 TAGS_KEPT = 2000  # answer tags waiting for their goal to be sent
 
@@ -100,14 +101,17 @@ class RemoteFeed:
 class LiveBuses:
     def __init__(self, robots: list[RobotDescription], ports: Mapping[str, str],
                  options: PlayOptions | None = None):
+        """`robots` in seat order (person A's first); `ports` by seat key (dyadbot.seats)."""
         self.opts = options or PlayOptions()
         if not ports:
             raise BusError("no port given; name one per robot, e.g. --port desk-dxl=/dev/ttyUSB0")
-        self.robots = [r for r in robots if r.name in ports]
+        units = [(k, r) for k, r in zip(seat_keys([r.name for r in robots]), robots, strict=True) if k in ports]
+        self.robots = [r for _, r in units]
         self.ports = dict(ports)
         o = self.opts
-        spec = SessionSpec(self.robots, self.ports, {r.name: o.settings for r in self.robots},
-                           o.stop_others_on_fault, o.calibration, o.timeout_ms, o.retries)
+        spec = SessionSpec(self.robots, self.ports, {k: o.settings for k, _ in units},
+                           o.stop_others_on_fault, o.calibration, o.timeout_ms, o.retries,
+                           keys=[k for k, _ in units])
         self.feeds: dict[str, RemoteFeed] = {}
         self.client = BusClient(spec, on_events=self._events, on_answers=self._answers, on_status=self._status)
         self.control = self.client.control

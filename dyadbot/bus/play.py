@@ -23,13 +23,15 @@ from pathlib import Path
 
 from dyadbot.bus.client import BusClient
 from dyadbot.bus.connect import AUTO
-from dyadbot.bus.errors import BusError
+from dyadbot.bus.errors import BusError, TrajectoryMismatchError
 from dyadbot.bus.sampling import ticks_from_track, track_positions
 from dyadbot.bus.session import SessionSpec, TrajectoryPlan
 from dyadbot.bus.stop import HOLD, REST, StopControl
 from dyadbot.bus.streamer import RobotResult, StreamSettings
 from dyadbot.bus.telemetry import TelemetryWriter, status_line
+from dyadbot.reachy.address import is_daemon_address
 from dyadbot.robot import RobotDescription, installed_robot
+from dyadbot.seats import seat_keys, seat_of, split_key
 from dyadbot.trajectory import Trajectory
 
 EXIT_OK, EXIT_FAULT, EXIT_INTERRUPTED = 0, 1, 130
@@ -38,7 +40,8 @@ EXIT_OK, EXIT_FAULT, EXIT_INTERRUPTED = 0, 1, 130
 @dataclass
 class PlayOptions:
     settings: StreamSettings = field(default_factory=StreamSettings)
-    rates: Mapping[str, float] | None = None  # per-robot control rate (Hz) overriding settings
+    rates: Mapping[str, float] | None = None  # per-robot (seat key) control rate (Hz) overriding settings
+    daemon_rate_hz: float | None = None  # Reachy Mini daemons' stream rate (default: their 50 Hz loop)
     stop_others_on_fault: bool = True
     telemetry_path: str | Path | None = None  # JSON lines
     telemetry_every_s: float = 1.0
@@ -76,10 +79,16 @@ class PlayReport:
                 f"(target {t.get('target_hz', 0):.0f}), jitter p50 {t.get('jitter_p50_ms', 0):.2f} ms "
                 f"p99 {t.get('jitter_p99_ms', 0):.2f} ms, missed {t.get('missed_deadlines', 0)}, "
                 f"retries {t.get('read_retries', 0)}, max error {t.get('error_max_rad', 0):.3f} rad; "
-                f"stopped ({r.stop_mode or '-'}: {r.stop_reason or '-'}), torque off on "
-                f"{len(r.torque_off)}/{len(r.torque_off) + len(r.unanswered)} servos"
+                f"stopped ({r.stop_mode or '-'}: {r.stop_reason or '-'}), " + _off_text(r)
             )
         return lines
+
+
+def _off_text(r) -> str:
+    """How a robot's stop ended: torque off per servo (a bus), motors off (a daemon)."""
+    if is_daemon_address(r.port):
+        return "motors off" if r.torque_off and not r.unanswered else "motors NOT confirmed off"
+    return f"torque off on {len(r.torque_off)}/{len(r.torque_off) + len(r.unanswered)} servos"
 
 
 def _settings_for(opts: PlayOptions, name: str) -> StreamSettings:
@@ -88,22 +97,53 @@ def _settings_for(opts: PlayOptions, name: str) -> StreamSettings:
     return opts.settings
 
 
-def _robots(traj: Trajectory, ports: Mapping[str, str], robots) -> dict[str, RobotDescription]:
-    given: dict[str, RobotDescription] = {}
+def _units(traj: Trajectory, ports: Mapping[str, str], robots) -> dict[str, tuple[int, RobotDescription]]:
+    """Seat and robot of every key of `ports` (a robot name, or NAME@SEAT where two seats share
+    a name: `dyadbot.seats`), re-keyed as the seats' own keys. The robots are the given ones
+    (one per track in seat order, or matched by name), else the installed robot of each
+    track's name — never a path."""
+    names = traj.robots
+    per_seat: list[RobotDescription] | None = None
+    by_name: dict[str, RobotDescription] = {}
     if isinstance(robots, Mapping):
-        given = dict(robots)
+        by_name = dict(robots)
     elif robots is not None:
-        given = {r.name: r for r in robots}
-    out = {}
-    for name in ports:
-        out[name] = given[name] if name in given else installed_robot(name)  # never a path
+        robots = list(robots)
+        if [r.name for r in robots] == list(names):
+            per_seat = robots
+        else:
+            by_name = {r.name: r for r in robots}
+    keys = seat_keys(names)
+    out: dict[str, tuple[int, RobotDescription]] = {}
+    for key in ports:
+        if split_key(key)[0] not in names:
+            raise TrajectoryMismatchError(
+                f"the trajectory has no track for robot {split_key(key)[0]!r} (it has {', '.join(names)}); "
+                "retarget the motion for it or choose the matching --port names")
+        try:
+            seat = seat_of(key, names)
+        except ValueError as e:
+            raise TrajectoryMismatchError(f"port of {key!r}: {e}") from None
+        name = names[seat]
+        robot = per_seat[seat] if per_seat else by_name[name] if name in by_name else installed_robot(name)
+        if keys[seat] in out:
+            raise TrajectoryMismatchError(f"two ports are given for {keys[seat]!r}")
+        out[keys[seat]] = (seat, robot)
     return out
+
+
+def _where(ports: Mapping[str, str], traj: Trajectory) -> dict[str, str]:
+    """`ports` keyed by the seats' own keys (as `_units` keys them)."""
+    keys = seat_keys(traj.robots)
+    return {keys[seat_of(k, traj.robots)]: v for k, v in ports.items()}
 
 
 def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
                     robots: Mapping[str, RobotDescription] | Sequence[RobotDescription] | None = None,
                     options: PlayOptions | None = None) -> PlayReport:
-    """Stream `traj` to the robots named in `ports` (robot name → serial port path).
+    """Stream `traj` to the robots named in `ports`: robot name (or NAME@SEAT where two robots
+    share a name) → serial port path, or a Reachy Mini daemon `daemon://HOST:PORT`
+    (`dyadbot.reachy`; all ports of a run are of one kind).
 
     Raises an InputError subclass (BusError, TrajectoryMismatchError, CalibrationError,
     RobotDescriptionError, PortBusyError) before anything moves when the input is wrong.
@@ -112,13 +152,23 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
     opts = options or PlayOptions()
     if not ports:
         raise BusError("no port given; name one per robot, e.g. --port desk-dxl=/dev/ttyUSB0")
-    descriptions = _robots(traj, ports, robots)
-    settings = {name: _settings_for(opts, name) for name in descriptions}
-    targets = {name: ticks_from_track(traj.times, track_positions(traj, r), settings[name].dt)
-               for name, r in descriptions.items()}
+    units = _units(traj, ports, robots)
+    ports = _where(ports, traj)
+    daemons = [k for k, v in ports.items() if is_daemon_address(v)]
+    if daemons:
+        if len(daemons) != len(ports):
+            raise BusError(f"{', '.join(daemons)} on a Reachy Mini daemon and "
+                           f"{', '.join(k for k in ports if k not in daemons)} on a serial port: one run "
+                           "drives either daemons or serial buses, not both (play them as two runs)")
+        from dyadbot.reachy.play import play_on_daemons
+
+        return play_on_daemons(traj, units, ports, opts)
+    settings = {key: _settings_for(opts, key) for key in units}
+    targets = {key: ticks_from_track(traj.times, track_positions(traj, r, seat), settings[key].dt)
+               for key, (seat, r) in units.items()}
     writer = TelemetryWriter(opts.telemetry_path) if opts.telemetry_path else None  # before anything moves
-    spec = SessionSpec(list(descriptions.values()), dict(ports), settings, opts.stop_others_on_fault,
-                       opts.calibration, opts.timeout_ms, opts.retries)
+    spec = SessionSpec([r for _, r in units.values()], dict(ports), settings, opts.stop_others_on_fault,
+                       opts.calibration, opts.timeout_ms, opts.retries, keys=list(units))
     client = None
     try:
         client = BusClient(spec)
@@ -132,7 +182,7 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
                                      status_every_s=0.1 if show_status else None,
                                      telemetry_every_s=opts.telemetry_every_s if writer else None)
             if callable(opts.on_armed):
-                opts.on_armed(list(descriptions))
+                opts.on_armed(list(units))
             _supervise(client, opts, writer, t0, total or 0.0, show_status)
     finally:
         if client is not None:

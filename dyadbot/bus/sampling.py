@@ -9,14 +9,15 @@ from dyadbot.robot import RobotDescription
 from dyadbot.trajectory import Trajectory
 
 
-def track_positions(traj: Trajectory, robot: RobotDescription) -> np.ndarray:
-    """The robot's track as (frames, joints) in robot.toml order; refuses another robot's track."""
-    if robot.name not in traj.robots:
+def track_positions(traj: Trajectory, robot: RobotDescription, seat: int | None = None) -> np.ndarray:
+    """The robot's track (the one at `seat`, else the one of its name) as (frames, joints) in
+    robot.toml order; refuses another robot's track."""
+    if robot.name not in traj.robots or (seat is not None and traj.robots[seat] != robot.name):
         raise TrajectoryMismatchError(
             f"the trajectory has no track for robot {robot.name!r} (it has {', '.join(traj.robots)}); "
             f"retarget the motion for {robot.name} or choose the matching --port names"
         )
-    track = traj.track(robot.name)
+    track = traj.tracks[seat] if seat is not None else traj.track(robot.name)
     want, have = set(robot.joint_names), set(track.joints)
     if want != have:
         missing, extra = sorted(want - have), sorted(have - want)

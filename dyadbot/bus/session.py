@@ -34,12 +34,19 @@ class SessionSpec:
     """Everything the bus process needs to open the robots (sent to it, so: plain data)."""
 
     robots: list[RobotDescription]
-    ports: dict[str, str]
-    settings: dict[str, StreamSettings]  # per robot
+    ports: dict[str, str]  # per robot, by its key
+    settings: dict[str, StreamSettings]  # per robot, by its key
     stop_others_on_fault: bool = True
     calibration: object = AUTO  # "auto", or robot name → Calibration / None
     timeout_ms: float | None = None
     retries: int | None = None
+    keys: list[str] = field(default_factory=list)  # per robot: its seat key (dyadbot.seats); default its name
+
+    @property
+    def units(self) -> list[tuple[str, RobotDescription]]:
+        """(key, robot) of every robot: the key names it in ports, settings and results."""
+        keys = self.keys or [r.name for r in self.robots]
+        return list(zip(keys, self.robots, strict=True))
 
     def calibration_for(self, name: str):
         return self.calibration if self.calibration == AUTO else self.calibration.get(name, AUTO)  # type: ignore[union-attr]
@@ -103,10 +110,11 @@ class BusSession:
         """Open and verify every bus, read every start pose (inside the limits?), check alarms."""
         s = self.spec
         try:
-            for robot in s.robots:
-                self.opened.append(open_robot(robot, s.ports[robot.name], calibration=s.calibration_for(robot.name),
+            for key, robot in s.units:
+                self.opened.append(open_robot(robot, s.ports[key], calibration=s.calibration_for(robot.name),
                                               timeout_ms=s.timeout_ms, retries=s.retries))
-            self.streamers = [RobotStreamer(rb, s.settings[rb.robot.name], self.control) for rb in self.opened]
+            self.streamers = [RobotStreamer(rb, s.settings[key], self.control, name=key)
+                              for (key, _), rb in zip(s.units, self.opened, strict=True)]
             for st in self.streamers:
                 self.starts[st.name] = st.limiter_clamp(st.read_start_pose())
             for st in self.streamers:

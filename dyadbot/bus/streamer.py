@@ -114,9 +114,9 @@ class RobotResult:
 
 
 class RobotStreamer:
-    def __init__(self, rb: RobotBus, settings: StreamSettings, control: StopControl):
+    def __init__(self, rb: RobotBus, settings: StreamSettings, control: StopControl, name: str | None = None):
         self.rb, self.settings, self.control = rb, settings, control
-        self.name = rb.robot.name
+        self.name = name or rb.robot.name  # its seat key (dyadbot.seats): the robot's name unless two share it
         self.bus, self.jm = rb.bus, rb.joints
         self.ids = list(self.jm.ids)
         self.stats = TickStats(settings.dt)

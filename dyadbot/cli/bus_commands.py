@@ -83,10 +83,14 @@ def require_port(path: str) -> None:
 
 
 def parse_ports(specs: list[str] | None, robot_names: tuple[str, ...]) -> dict[str, str]:
-    """['desk-dxl=/dev/ttyUSB0', ...] → {robot: port}. A bare path is allowed for a
-    single-robot trajectory."""
+    """['desk-dxl=/dev/ttyUSB0', ...] → {seat key: where} (dyadbot.seats). WHERE is a serial
+    port or a Reachy Mini daemon (`daemon://HOST:PORT`). A bare WHERE is allowed for a
+    single-robot trajectory; where two robots share a name, `NAME=WHERE` given twice fills
+    their seats in order, and `NAME@SEAT=WHERE` names one seat."""
     from dyadbot.bus.errors import BusError, TrajectoryMismatchError
+    from dyadbot.seats import seat_keys, seat_of, split_key
 
+    keys = seat_keys(robot_names)
     ports: dict[str, str] = {}
     for spec in specs or []:
         if "=" in spec:
@@ -95,18 +99,32 @@ def parse_ports(specs: list[str] | None, robot_names: tuple[str, ...]) -> dict[s
             name, path = robot_names[0], spec.strip()
         else:
             raise BusError(f"--port {spec!r}: say which robot it drives, e.g. --port "
-                           f"{robot_names[0]}={spec} (the trajectory has {', '.join(robot_names)})")
+                           f"{keys[0]}={spec} (the trajectory has {', '.join(keys)})")
         if not name or not path:
             raise BusError(f"--port {spec!r}: expected ROBOT=PATH, e.g. desk-dxl=/dev/ttyUSB0")
-        if name not in robot_names:
+        try:
+            bare, seat = split_key(name)
+        except ValueError as e:
+            raise BusError(f"--port {spec!r}: {e}") from None
+        if bare not in robot_names:
             raise TrajectoryMismatchError(
-                f"--port {spec!r}: the trajectory has no track for robot {name!r} (it has "
-                f"{', '.join(robot_names)}); it was made for other robots — retarget it for {name}")
-        if name in ports:
-            raise BusError(f"--port names robot {name!r} twice")
+                f"--port {spec!r}: the trajectory has no track for robot {bare!r} (it has "
+                f"{', '.join(robot_names)}); it was made for other robots — retarget it for {bare}")
+        if seat is None and robot_names.count(bare) > 1:  # the next seat of that name, in order
+            free = [k for k, n in zip(keys, robot_names, strict=True) if n == bare and k not in ports]
+            if not free:
+                raise BusError(f"--port names robot {bare!r} more often than the trajectory has seats for it")
+            key = free[0]
+        else:
+            try:
+                key = keys[seat_of(name, robot_names)]
+            except ValueError as e:
+                raise BusError(f"--port {spec!r}: {e}") from None
+        if key in ports:
+            raise BusError(f"--port names robot {key!r} twice")
         if path in ports.values():
             raise BusError(f"--port {path} is given for two robots; each robot needs its own bus")
-        ports[name] = path
+        ports[key] = path
     return ports
 
 

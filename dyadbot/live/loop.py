@@ -45,6 +45,7 @@ from dyadbot.live.generator import DEFAULT_PITCH_MARGIN_S, LiveGenerator
 from dyadbot.live.idle import IdleMotion
 from dyadbot.live.latency import LatencyLog, LatencyParts, summary
 from dyadbot.robot import RobotDescription
+from dyadbot.seats import seat_keys
 from retarget.streaming import StreamRetargeter
 
 SLEW = 0.02  # the playout delay moves by at most 20 ms per second (motion 2 % slower/faster)
@@ -248,6 +249,25 @@ class _Compute:
             self.speaker = int(win.speaker[-1])
 
 
+def open_robots(robots: list[RobotDescription], ports: Mapping[str, str], play: PlayOptions):
+    """The live loop's handle on the robots: `LiveBuses` (servo buses, through the bus
+    process) or, when the ports are Reachy Mini daemons, `dyadbot.reachy.live.DaemonRobots`
+    (the same interface). One run drives one kind."""
+    from dyadbot.bus.errors import BusError
+    from dyadbot.reachy.address import is_daemon_address
+
+    daemons = [k for k, v in ports.items() if is_daemon_address(v)]
+    if not daemons:
+        return LiveBuses(robots, ports, play)
+    if len(daemons) != len(ports):
+        raise BusError(f"{', '.join(daemons)} on a Reachy Mini daemon and "
+                       f"{', '.join(k for k in ports if k not in daemons)} on a serial port: one run "
+                       "drives either daemons or serial buses, not both")
+    from dyadbot.reachy.live import DaemonRobots
+
+    return DaemonRobots(robots, ports, play)
+
+
 def _stderr_note(message: str) -> None:
     print(f"note: {message}", file=sys.stderr, flush=True)
 
@@ -270,10 +290,11 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
                                                       opts.max_allowance_s)
     play = dataclasses.replace(opts.play, settings=dataclasses.replace(opts.play.settings,
                                                                        rate_hz=opts.rate_hz))
-    people = {r.name: i for i, r in enumerate(robots) if r.name in ports}
+    keys = seat_keys([r.name for r in robots])  # robots are keyed by seat (dyadbot.seats)
+    people = {k: i for i, k in enumerate(keys) if k in ports}
     writer = TelemetryWriter(opts.telemetry_path) if opts.telemetry_path else None  # before anything moves
     try:
-        buses = LiveBuses([r for r in robots if r.name in ports], ports, play)
+        buses = open_robots(robots, ports, play)
         buses.open()
     except BaseException:
         if writer:
@@ -286,7 +307,7 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
         if writer:
             writer.discard()
         raise
-    idles = {r.name: IdleMotion(r) for r in robots if r.name in people}
+    idles = {k: IdleMotion(robots[i]) for k, i in people.items()}
     log = LatencyLog(source.sr, onsets=opts.onsets)
     report = LiveReport({}, delay)
 
@@ -298,14 +319,14 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
 
     feeds = {n: RemoteFeed(idles[n], capacity=int(opts.queue_s * opts.rate_hz), blend_s=opts.blend_s,
                            on_event=on_event(n), on_answer=log.answered) for n in people}
-    retargeters = {r.name: StreamRetargeter(r, model.fps, opts.rate_hz) for r in robots if r.name in people}
+    retargeters = {k: StreamRetargeter(robots[i], model.fps, opts.rate_hz) for k, i in people.items()}
     compute = _Compute(source, gen, people, retargeters, feeds, log, buses.control, delay,
                        opts.slow_step_s, adaptive)
     viewer = None
     if opts.view:
         from dyadbot.live.viewer import LiveViewer
 
-        viewer = LiveViewer.open([r for r in robots if r.name in people], note)
+        viewer = LiveViewer.open([robots[i] for i in people.values()], note)
     show = sys.stderr.isatty() if opts.status is None else opts.status
     control = buses.control
     with _signals(control, play.handle_signals):

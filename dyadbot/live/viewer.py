@@ -13,6 +13,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 
 from dyadbot.robot import RobotDescription
+from dyadbot.seats import seat_keys
 
 
 class LiveViewer:
@@ -27,7 +28,7 @@ class LiveViewer:
         self.data = mujoco.MjData(self.scene.model)
         self.data.qpos[:] = self.scene.rest_qpos()
         mujoco.mj_forward(self.scene.model, self.data)
-        self.seats = {s.robot.name: s for s in self.scene.seats}
+        self.seats = dict(zip(seat_keys([s.robot.name for s in self.scene.seats]), self.scene.seats, strict=True))
         self.handle = mujoco.viewer.launch_passive(self.scene.model, self.data,
                                                    show_left_ui=False, show_right_ui=False)
 
