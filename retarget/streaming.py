@@ -71,7 +71,9 @@ class CausalCaps:
                 self.q, self.prev = x.copy(), x.copy()
             vt = np.clip((x - self.prev) / dt, -vm, vm)  # the target's own velocity
             self.prev = x
-            e = x - self.q
+            # the error against where the target was one sample ago (as the bus limiter measures
+            # it): a target already within the caps is then followed exactly, not a sample ahead
+            e = x - vt * dt - self.q
             ae = np.abs(e)
             # the speed from which braking at the cap still stops within the error
             brake = adt * (np.sqrt(0.25 + 2.0 * np.maximum(ae - adt * dt / 8, 0) / (adt * dt)) - 0.5)

@@ -20,6 +20,9 @@ from dyadbot.cli.common import command, trajectory_robots_arg
 from dyadbot.errors import InputError
 
 EXIT_FAULT = 1
+PORT_HELP = ("where each robot is: ROBOT=SERIAL_PORT (desk-dxl=/dev/ttyUSB0) or, for a Reachy Mini, "
+             "ROBOT=daemon://HOST:PORT (its reachy-mini-daemon); two robots of one name: give ROBOT=... "
+             "twice (seats in order) or ROBOT@SEAT=... (seat 0 or 1). Repeatable")
 
 
 # --- argument helpers ----------------------------------------------------------------------
@@ -68,10 +71,30 @@ def _output_npz(path: str) -> Path:
     return check_writable(p, "output")  # before the servos are touched, not after the recording
 
 
-def require_port(path: str) -> None:
+def require_port(path: str, daemon_ok: bool = True) -> None:
+    """A serial port that exists, or (`daemon_ok`) a Reachy Mini daemon (`daemon://HOST:PORT`)
+    that answers and runs: checked before any long work, so a wrong one is one line, exit 2."""
     from dyadbot.bus.errors import PortNotFoundError
+    from dyadbot.reachy.address import DaemonAddress, is_daemon_address, looks_like_url
     from dyadbot.serial_path import serial_port_problem
 
+    if is_daemon_address(path) and not daemon_ok:
+        raise PortNotFoundError(f"--port {path}: this command works on a serial servo bus; a Reachy Mini "
+                                "behind its daemon is driven only by play, replay, run and live")
+    if is_daemon_address(path):
+        from dyadbot.reachy.daemon_client import DaemonClient, require_requests_and_websockets
+
+        address = DaemonAddress.parse(path)
+        require_requests_and_websockets()
+        client = DaemonClient(address)
+        try:
+            client.status()
+        finally:
+            client.close()
+        return
+    if looks_like_url(path):
+        raise PortNotFoundError(f"--port {path}: a Reachy Mini daemon is named daemon://HOST:PORT "
+                                "(e.g. daemon://localhost:8000), a servo bus by its serial port")
     if not os.path.exists(path):
         raise PortNotFoundError(
             f"serial port {path} does not exist; plug in the USB adapter and check the name "
@@ -131,7 +154,7 @@ def parse_ports(specs: list[str] | None, robot_names: tuple[str, ...]) -> dict[s
 def _settings(args):
     from dyadbot.bus.streamer import StreamSettings
 
-    rate = _number(getattr(args, "control_rate", 100.0), "--control-rate", 1.0, 1000.0)
+    rate = _number(getattr(args, "control_rate", None) or 100.0, "--control-rate", 1.0, 1000.0)
     return StreamSettings(rate_hz=rate, realtime=bool(getattr(args, "realtime", False)),
                           fault_after_s=fault_after_arg(args))
 
@@ -184,8 +207,10 @@ def play_on_ports(traj, port_specs: list[str] | None, args, robots=None) -> int:
         parent = Path(telemetry).parent
         if str(parent) and not parent.is_dir():
             raise InputError(f"--telemetry {telemetry}: folder {parent} does not exist")
+    given_rate = getattr(args, "control_rate", None)
     options = PlayOptions(
         settings=_settings(args),
+        daemon_rate_hz=_number(given_rate, "--control-rate", 1.0, 1000.0) if given_rate else None,
         stop_others_on_fault=not getattr(args, "no_stop_other", False),
         telemetry_path=telemetry,
         status=False if quiet else None,
@@ -214,7 +239,8 @@ def print_outcome(report, quiet: bool, lost_input: str | None = None) -> int:
     elif lost_input:
         print(f"error: {lost_input}", file=sys.stderr)
     elif report.interrupted:
-        print(f"stopped: {report.stop_reason}; torque is off", file=sys.stderr)
+        daemons = report.robots and all(str(r.port).startswith("daemon://") for r in report.robots.values())
+        print(f"stopped: {report.stop_reason}; {'motors are' if daemons else 'torque is'} off", file=sys.stderr)
     return report.exit_code
 
 
@@ -262,7 +288,7 @@ def cmd_scan(args) -> int:
     from dyadbot.bus.scan import scan_port
     from dyadbot.robot import PROTOCOLS
 
-    require_port(args.port)
+    require_port(args.port, daemon_ok=False)
     protocols = PROTOCOLS if args.protocol == "all" else (args.protocol,)
     bauds = [int(_number(b, "--baud", 1, 10_000_000)) for b in args.baud.split(",")] if args.baud else None
     ids = _ids(args.ids)
@@ -288,7 +314,7 @@ def cmd_calibrate(args) -> int:
 
     robot = load_robot(args.robot)
     out = Path(args.output) if args.output else calibration_path(robot.name)
-    require_port(args.port)
+    require_port(args.port, daemon_ok=False)
     rb = open_robot(robot, args.port, calibration=None)
     try:
         unconfirmed = torque_off_all(rb)
@@ -326,7 +352,7 @@ def cmd_record(args) -> int:
     out = _output_npz(args.output)
     fps = _number(args.fps, "--fps", 1.0, 1000.0)
     duration = _number(args.duration, "--duration", 0.05, 24 * 3600.0) if args.duration is not None else None
-    require_port(args.port)
+    require_port(args.port, daemon_ok=False)
     rb = open_robot(robot, args.port)
     show = sys.stderr.isatty() and not args.quiet
 
@@ -426,11 +452,12 @@ def register(sub) -> None:
                 "dyadbot play talk_traj.npz --port desk-dxl=/dev/ttyUSB0 --port desk-sts=/dev/ttyUSB1", _faults_exit_1(cmd_play))
     p.add_argument("trajectory", help="trajectory file (.npz)")
     trajectory_robots_arg(p)
-    p.add_argument("--port", action="append", metavar="ROBOT=PATH",
-                   help="serial port per robot, e.g. desk-dxl=/dev/ttyUSB0 (repeatable)")
+    p.add_argument("--port", action="append", metavar="ROBOT=WHERE", help=PORT_HELP)
     p.add_argument("--force", action="store_true", help="play even when the MuJoCo check fails")
     p.add_argument("--dry-run", action="store_true", help="stream to emulated buses instead of hardware")
-    p.add_argument("--control-rate", default="100", help="control loop rate in Hz (default 100)")
+    p.add_argument("--control-rate", default=None,
+                   help="control loop rate in Hz (default 100 on a serial bus, 50 through a Reachy Mini "
+                        "daemon: its own control loop's rate)")
     p.add_argument("--telemetry", help="write telemetry as JSON lines to this file")
     p.add_argument("--no-stop-other", action="store_true",
                    help="a fault on one robot stops only that robot (default: both)")

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dyadbot.cli.bus_commands import PORT_HELP
 from dyadbot.cli.common import (
     command,
     finish_on_hardware,
@@ -117,6 +118,11 @@ def cmd_run(args) -> int:
     if len(robots) != 2:
         raise InputError("--robots needs two robots, one per person")
     rate = rate_arg(args.rate)
+    if args.port:  # a wrong port or an absent daemon is bad input: say so before generating
+        from dyadbot.cli.bus_commands import parse_ports, require_port
+
+        for where in parse_ports(args.port, tuple(r.name for r in robots)).values():
+            require_port(where)
     conv, motion = _generate(args)
     _print_summary(conv, motion)
     if motion_out:
@@ -271,9 +277,8 @@ def register(sub) -> None:
                    help="robot for person A,robot for person B: names or paths to a robot.toml "
                         "or its folder (default desk-dxl,desk-sts)")
     p.add_argument("--rate", default="100", help="control rate of the trajectory in Hz (default 100)")
-    p.add_argument("--port", action="append", metavar="ROBOT=PATH",
-                   help="stream to hardware after a passing check, e.g. desk-dxl=/dev/ttyUSB0 "
-                        "(repeatable)")
+    p.add_argument("--port", action="append", metavar="ROBOT=WHERE",
+                   help="stream to hardware after a passing check: " + PORT_HELP)
     p.add_argument("--force", action="store_true", help="drive hardware even when the check fails")
 
     p = command(sub, "variance", "Measure a model's variance gains on clips with known motion and "

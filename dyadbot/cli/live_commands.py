@@ -11,6 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from dyadbot.cli.bus_commands import PORT_HELP
 from dyadbot.cli.common import command, robots_arg
 from dyadbot.errors import InputError
 
@@ -92,20 +93,24 @@ def cmd_live(args) -> int:
     from dyadbot.bus.streamer import StreamSettings
     from dyadbot.cli.bus_commands import fault_after_arg, parse_ports, print_outcome, require_port
     from dyadbot.generator import GenerationSettings, SamplingSettings, load_model
+    from dyadbot.reachy.address import is_daemon_address
+    from dyadbot.reachy.driver import DAEMON_RATE_HZ
+    from dyadbot.seats import seat_keys
 
     robots = robots_arg(args.robots)
     fault_after = fault_after_arg(args)
     names = tuple(r.name for r in robots)
-    if len(set(names)) != len(names):
-        raise InputError("--robots names the same robot twice; live drives two different buses")
+    keys = seat_keys(names)  # two robots of one name are told apart by seat (NAME@SEAT)
     ports = parse_ports(args.port, names)
     for path in ports.values():
         require_port(path)
-    missing = [n for n in names if n not in ports]
+    missing = [k for k in keys if k not in ports]
     if missing and not args.emulate:
-        raise InputError(f"no --port for {', '.join(missing)}: give --port ROBOT=PATH per robot "
-                         "(e.g. --port desk-dxl=/dev/ttyUSB0), or --emulate for emulated buses")
-    rate = _number(args.control_rate, "--control-rate", 20, 500)
+        raise InputError(f"no --port for {', '.join(missing)}: give --port ROBOT=WHERE per robot "
+                         "(e.g. --port desk-dxl=/dev/ttyUSB0, --port reachy-mini=daemon://localhost:8000), "
+                         "or --emulate for emulated buses")
+    daemons = any(is_daemon_address(p) for p in ports.values())
+    rate = _number(args.control_rate or (DAEMON_RATE_HZ if daemons else 100), "--control-rate", 20, 500)
     delay = None if args.delay_ms is None else _number(args.delay_ms, "--delay-ms", 50, 5000) / 1000
     duration = None if args.duration is None else _number(args.duration, "--duration", 0.5, 86400)
     telemetry = args.telemetry
@@ -126,11 +131,11 @@ def cmd_live(args) -> int:
 
     emulators = []
     try:
-        for r in robots:
-            if r.name not in ports:
+        for key, r in zip(keys, robots, strict=True):
+            if key not in ports:
                 emu = BusEmulator.for_robot(r).start()
                 emulators.append(emu)
-                ports[r.name] = emu.path
+                ports[key] = emu.path
         quiet = bool(args.quiet)
         if not quiet:
             where = ", ".join(f"{n}={p}{' (emulated)' if n in missing else ''}" for n, p in ports.items())
@@ -166,8 +171,7 @@ def register(sub) -> None:
                 "--port desk-sts=/dev/ttyUSB1", cmd_live)
     p.add_argument("--robots", default="desk-dxl,desk-sts",
                    help="robot of person A, then of person B (default desk-dxl,desk-sts)")
-    p.add_argument("--port", action="append", metavar="ROBOT=PATH",
-                   help="serial port per robot, e.g. desk-dxl=/dev/ttyUSB0 (repeatable)")
+    p.add_argument("--port", action="append", metavar="ROBOT=WHERE", help=PORT_HELP)
     p.add_argument("--emulate", action="store_true",
                    help="robots without --port run on emulated servo buses")
     p.add_argument("--view", action="store_true", help="MuJoCo's viewer (needs a display)")
@@ -189,7 +193,9 @@ def register(sub) -> None:
     p.add_argument("--delay-ms", default=None,
                    help="playout delay, sound → its motion (default: what the model needs + 50 ms)")
     p.add_argument("--duration", default=None, help="stop (ease to rest) after this many seconds")
-    p.add_argument("--control-rate", default="100", help="control loop rate in Hz (default 100)")
+    p.add_argument("--control-rate", default=None,
+                   help="control loop rate in Hz (default 100 on serial buses, 50 through Reachy Mini "
+                        "daemons: their own control loop's rate)")
     p.add_argument("--telemetry", help="write telemetry as JSON lines to this file")
     p.add_argument("--no-stop-other", action="store_true",
                    help="a fault on one robot stops only that robot (default: both)")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import sys
 
+from dyadbot.cli.bus_commands import PORT_HELP
 from dyadbot.cli.common import (
     command,
     finish_on_hardware,
@@ -218,6 +219,6 @@ def register(sub) -> None:
     p.add_argument("--report", help="write the check report as JSON")
     p.add_argument("--json", action="store_true", help="print the check report as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--port", action="append", metavar="ROBOT=PATH",
-                   help="stream to hardware after a passing check, e.g. desk-dxl=/dev/ttyUSB0 (repeatable)")
+    p.add_argument("--port", action="append", metavar="ROBOT=WHERE",
+                   help="stream to hardware after a passing check: " + PORT_HELP)
     p.add_argument("--force", action="store_true", help="drive hardware even when the check fails")

@@ -236,7 +236,7 @@ class TargetStream:
             try:
                 self.ws.send(text)
             except Exception as e:  # noqa: BLE001 - a closed or broken stream ends it
-                self._end(f"sending to it failed ({type(e).__name__})")
+                self._end(f"sending failed: {type(e).__name__}")
                 return
             if is_target:
                 self.send_s.append(time.monotonic() - t)
@@ -261,11 +261,11 @@ class TargetStream:
                         self.pushed = PushedJoints(time.monotonic(),
                                                    np.array(msg["head_joint_positions"], dtype=float).reshape(7),
                                                    np.array(msg["antennas_joint_positions"], dtype=float).reshape(2))
-            self._end("it closed the stream")
+            self._end("its stream closed")
         except ConnectionClosed:
-            self._end("it closed the stream")
+            self._end("its stream closed")
         except Exception as e:  # noqa: BLE001
-            self._end(f"reading from it failed ({type(e).__name__})")
+            self._end(f"reading failed: {type(e).__name__}")
 
     def _end(self, why: str) -> None:
         if self.lost is None and not self._closing:
@@ -274,7 +274,7 @@ class TargetStream:
     def check(self) -> None:
         """Raise `DaemonLost` if the stream has ended."""
         if self.lost:
-            raise DaemonLost(f"the Reachy Mini daemon at {self.address} stopped: {self.lost}")
+            raise DaemonLost(f"the Reachy Mini daemon at {self.address} went away mid-run ({self.lost})")
 
     def close(self) -> None:
         """Send what is posted (briefly), then close; never blocks for long."""

@@ -188,6 +188,8 @@ class DaemonRobot:
         except BaseException as e:  # a bug: stop safely, then let the caller re-raise it
             res.error = e
             self._fault(f"internal error in the {self.name} control loop: {e!r}")
+            # no new target: the daemon holds the last one (as the buses' emergency hold), then motors off
+            res.stop_mode, res.stop_reason = HOLD, res.stop_reason or "internal error"
         finally:
             self._finish()
         return res
@@ -346,6 +348,11 @@ class DaemonRobot:
             self.stream.command({"type": "set_automatic_body_yaw", "enabled": True})  # the daemon's default
             self.stream.flush(0.2)
         return confirmed
+
+    @property
+    def commanded(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The stage's joints and the antennas (MJCF sign) of the last target sent."""
+        return self._commands[-1] if self._commands else None
 
     def counters(self) -> dict:
         st = self.stream

@@ -51,6 +51,10 @@ def play_on_daemons(traj: Trajectory, units: Mapping[str, tuple[int, RobotDescri
                     opts.on_armed(list(units))
                 _supervise(session, opts, writer, max(p.n_ticks * settings[k].dt for k, p in plans.items()))
     finally:
+        if session.alive():  # an exception here (a callback, a bug) leaves nothing driving
+            control.request(HOLD, "an error in dyadbot stopped the run")
+            while session.alive():
+                session.join(0.1)
         session.close()
         if writer and not session.armed:
             writer.discard()  # nothing moved: no output

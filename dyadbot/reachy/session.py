@@ -97,6 +97,9 @@ class DaemonSession:
                 return 0.0
             raise
         self.t0 = time.monotonic() + 0.02
+        for plan in plans.values():
+            if hasattr(plan, "bind_clock"):  # a live feed: its goals are due on this clock
+                plan.bind_clock(self.t0)
         for key, r in self.robots.items():
             clock = DeadlineClock(self.t0, r.settings.dt, 2.0 if r.settings.skip_missed else None)
             self.threads.append(threading.Thread(target=r.run, args=(clock, plans[key]),
