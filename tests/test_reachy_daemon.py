@@ -262,3 +262,106 @@ def test_a_daemon_killed_mid_run_is_one_line_and_the_other_robot_stops_softly(pa
     assert "could not be turned off" in lines[0] and "reachy-mini@1" not in lines[0], lines[0]
     assert "Traceback" not in err
     assert pair[1].motors() == "disabled" and t_other - t_kill <= 1.0
+
+
+# --- bad input: one line, exit code 2, nothing moved --------------------------------------------
+
+def _cli(capsys, *args) -> tuple[int, list[str]]:
+    from dyadbot.cli.main import main
+
+    code = main(list(args))
+    err = capsys.readouterr().err
+    assert "Traceback" not in err
+    return code, [line for line in err.strip().splitlines() if line]
+
+
+@pytest.fixture(scope="module")
+def nod_file(tmp_path_factory, robot):
+    path = tmp_path_factory.mktemp("traj") / "nod.npz"
+    nodding_trajectory(robot, seconds=1.0, fps=50.0)[0].save(path)
+    return path
+
+
+@pytest.mark.parametrize("where, says", [
+    ("daemon://127.0.0.1:{free}", "no Reachy Mini daemon answers at daemon://127.0.0.1:{free}"),
+    ("daemon://127.0.0.1:notaport", "the port must be a number"),
+    ("daemon://", "names no host"),
+    ("http://127.0.0.1:8000", "a Reachy Mini daemon is named daemon://HOST:PORT"),
+])
+def test_a_daemon_that_is_not_there_or_misnamed_is_one_line_and_exit_2(capsys, nod_file, where, says):
+    from reachy_daemons import free_port
+
+    free = free_port()
+    code, lines = _cli(capsys, "play", str(nod_file), "--force", "--port", "reachy-mini=" + where.format(free=free))
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("error: "), lines
+    assert says.format(free=free) in lines[0], lines[0]
+
+
+def test_something_else_on_the_port_is_refused(capsys, nod_file, tmp_path):
+    """An HTTP server that is not a daemon (it answers 404 to the daemon's API)."""
+    import http.server
+
+    class Quiet(http.server.SimpleHTTPRequestHandler):
+        def log_message(self, *args):
+            pass
+
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Quiet)
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        code, lines = _cli(capsys, "play", str(nod_file), "--force", "--port",
+                           f"reachy-mini=daemon://127.0.0.1:{server.server_address[1]}")
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert code == 2 and len(lines) == 1, lines
+    assert "refused GET /api/daemon/status (HTTP 404: File not found)" in lines[0], lines[0]
+
+
+def test_a_daemon_whose_backend_is_stopped_refuses_and_nothing_moves(capsys, nod_file, tmp_path):
+    d = wait_ready(launch_daemon(tmp_path / "stopped"))
+    try:
+        d.post("/api/daemon/stop?goto_sleep=false", timeout=30)
+        deadline = time.monotonic() + 30
+        while d.get("/api/daemon/status")["state"] == "running" and time.monotonic() < deadline:
+            time.sleep(0.1)
+        code, lines = _cli(capsys, "play", str(nod_file), "--force", "--port", f"reachy-mini={d.address}")
+    finally:
+        d.stop()
+    assert code == 2 and len(lines) == 1, lines
+    assert f"the Reachy Mini daemon at {d.address} is 'stopped', not running" in lines[0], lines[0]
+
+
+def test_the_wrong_robot_or_a_shared_daemon_or_a_mix_is_refused(capsys, pair, robot, tmp_path):
+    from bus_fixtures import gentle_trajectory
+
+    from dyadbot.robot import load_robot
+
+    before = pair[0].state()  # nothing below may move it or switch its motors
+    dxl = tmp_path / "dxl.npz"
+    gentle_trajectory([load_robot("desk-dxl")]).save(dxl)
+    code, lines = _cli(capsys, "play", str(dxl), "--force", "--port", f"desk-dxl={pair[0].address}")
+    assert code == 2 and "desk-dxl is not a Reachy Mini" in lines[-1], lines
+
+    two = tmp_path / "two.npz"
+    two_seats(robot, seconds=1.0).save(two)
+    code, lines = _cli(capsys, "play", str(two), "--force", "--port", f"reachy-mini={pair[0].address}",
+                       "--port", f"reachy-mini@1={pair[0].address}")
+    assert code == 2 and "is given for two robots" in lines[-1], lines
+    code, lines = _cli(capsys, "play", str(two), "--force", "--port", f"reachy-mini={pair[0].address}",
+                       "--port", f"reachy-mini={pair[0].address}/")
+    assert code == 2 and "each Reachy Mini has a daemon of its own" in lines[-1], lines
+    from dyadbot.bus.emulator import BusEmulator
+
+    emu = BusEmulator.for_robot(robot).start()  # a serial bus for the other seat
+    try:
+        code, lines = _cli(capsys, "play", str(two), "--force", "--port", f"reachy-mini={pair[0].address}",
+                           "--port", f"reachy-mini={emu.path}")
+    finally:
+        emu.stop()
+    assert code == 2 and "one run drives either daemons or serial buses" in lines[-1], lines
+
+    code, lines = _cli(capsys, "scan", "--port", pair[0].address)
+    assert code == 2 and "this command works on a serial servo bus" in lines[-1], lines
+    after = pair[0].state()
+    assert np.array_equal(after["head_joints"], before["head_joints"]) and after["mode"] == before["mode"]

@@ -99,7 +99,7 @@ class DaemonClient:
             error = status.get("error") or (status.get("backend_status") or {}).get("error")
             raise DaemonRefused(f"the Reachy Mini daemon at {self.address} is {status['state']!r}, not running"
                                 f"{' (' + str(error) + ')' if error else ''}; start its backend "
-                                f"(`curl -X POST {self.address.http}/api/daemon/start`) or restart it")
+                                f"(`curl -X POST '{self.address.http}/api/daemon/start?wake_up=false'`) or restart it")
         return status
 
     def state(self) -> DaemonState:
@@ -149,10 +149,11 @@ class DaemonClient:
 
 
 def _detail(reply) -> str:
+    """The daemon's own reason (its JSON `detail`), else the HTTP reason phrase."""
     try:
         detail = reply.json().get("detail", "")
     except (ValueError, AttributeError):
-        detail = reply.text
+        detail = reply.reason or ""
     return " ".join(str(detail).split())[:160]
 
 
