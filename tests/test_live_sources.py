@@ -126,7 +126,8 @@ def test_sounddevice_imports_with_portaudio_present():
     (["live", "--input-file", "none.wav"], "no --port for desk-dxl, desk-sts"),
     (["live", "--emulate", "--input-file", "none.wav"], "no such audio file"),
     (["live", "--emulate", "--device", "no such mic"], "no"),
-    (["live", "--emulate", "--input-file", "x.wav", "--robots", "desk-dxl,desk-dxl"], "same robot twice"),
+    (["live", "--emulate", "--input-file", "x.wav", "--robots", "desk-dxl,desk-dxl", "--port",
+      "desk-dxl@2=/dev/ttyUSB0"], "names no seat"),  # two of one robot: told apart by seat
     (["live", "--emulate", "--input-file", "x.wav", "--port", "desk-dxl=/dev/nonexistent"], "does not exist"),
     (["live", "--emulate", "--input-file", "x.wav", "--delay-ms", "5"], "outside"),
     (["live", "--emulate", "--input-file", "x.wav", "--temperature", "hot"], "must be a number"),

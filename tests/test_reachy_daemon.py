@@ -365,3 +365,35 @@ def test_the_wrong_robot_or_a_shared_daemon_or_a_mix_is_refused(capsys, pair, ro
     assert code == 2 and "this command works on a serial servo bus" in lines[-1], lines
     after = pair[0].state()
     assert np.array_equal(after["head_joints"], before["head_joints"]) and after["mode"] == before["mode"]
+
+
+def test_live_drives_two_reachy_minis_through_their_daemons(pair, robot):
+    """`dyadbot live` on two daemons: generated motion reaches both robots (read back), within
+    the limits, and the end of the recording eases them to rest with the motors off."""
+    from live_helpers import MODEL, SR, conversation, fast_live
+
+    from dyadbot.generator import load_model
+    from dyadbot.live.file_source import FileSource
+    from dyadbot.live.loop import run_live
+
+    audio = conversation(4.0, [(0, 0.2, 2.0), (1, 2.1, 3.8)])
+    with Sampler(pair) as sampler:
+        report = run_live(FileSource(samples=audio, sr=SR), load_model(MODEL), [robot, robot],
+                          {KEYS[0]: pair[0].address, KEYS[1]: pair[1].address},
+                          options=fast_live(rate_hz=50.0, delay_s=0.8))  # room for a busy machine
+    assert report.exit_code == 0 and report.ended, (report.fault, report.audio_error)
+    assert set(report.robots) == set(KEYS)
+    lower, upper, *_ = _limits(robot)
+    for seat, key in enumerate(KEYS):
+        r, f = report.robots[key], report.feeds[key]
+        assert r.stop_mode == "rest" and r.torque_off and pair[seat].motors() == "disabled"
+        assert f["goals_played"] > 50, f
+        from dyadbot.reachy.daemon_client import DaemonState
+        from dyadbot.reachy.targets import from_state
+
+        states = [np.r_[from_state(DaemonState(s["head_pose"], s["body_yaw"], s["antennas"], s["head_joints"],
+                                               s["mode"]))] for s in sampler.samples[seat]]
+        inside = [bool(np.all(v >= lower - 1e-3) and np.all(v <= upper + 1e-3)) for v in states]
+        first = inside.index(True)  # the start move brought it in from the sleep pose ...
+        assert all(inside[first:])  # ... and it stayed within the limits from then on
+        assert np.ptp(np.array(states[first:]), axis=0).max() > 0.01  # it moved with the voices
