@@ -146,3 +146,25 @@ def test_wire_budget_from_packet_sizes():
     # Feetech, 8 servos: sync write 8 + 8·(1+2), sync read 8 + 8, 8 replies of 6 + 2
     assert tick_bytes(sts, 8) == 32 + 16 + 64
     assert wire_limit_hz(dxl, 11, 1_000_000) == pytest.approx(1e6 / 10 / 259)
+
+
+def test_the_xc330_m288_is_known_by_its_model_number():
+    """Reachy Mini's body servo (model number 1240) has the X-series layout: `scan` names it,
+    and a robot.toml that declares it is held to its data sheet's no-load speed."""
+    from dataclasses import replace
+
+    from dyadbot.bus.dynamixel import RPM, TABLE
+    from dyadbot.bus.scan import scan_port
+    from dyadbot.errors import RobotDescriptionError
+    from dyadbot.robot import load_robot
+    from dyadbot.robot_servo import check_servo
+
+    assert TABLE.model_name(1240) == "XC330-M288"
+    robot = load_robot("desk-dxl")
+    with BusEmulator.for_robot(robot, model_number=1240, missing_ids=[j.id for j in robot.joints[1:]]) as emu:
+        found = scan_port(emu.path, ("dynamixel2",), [robot.bus.baudrate])
+    assert [(f.servo_id, f.model_number, f.model) for f in found] == [(robot.joints[0].id, 1240, "XC330-M288")]
+    xc330 = replace(robot.servo, model="XC330-M288", model_number=1240, no_load_speed=97 * RPM)
+    check_servo(replace(robot, servo=xc330))  # the data sheet's figure: fine
+    with pytest.raises(RobotDescriptionError, match="above the XC330-M288 data sheet's 10.16 rad/s"):
+        check_servo(replace(robot, servo=replace(xc330, no_load_speed=12.0)))
