@@ -231,6 +231,34 @@ def test_sigterm_and_sigint_to_dyadbot_turn_the_motors_off_within_half_a_second(
     assert t_off - t_sig <= 0.5
 
 
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSTOP])
+def test_dyadbot_killed_or_stopped_mid_run_leaves_no_motor_on(pair, robot, tmp_path, sig):
+    """The guard process turns the motors off when dyadbot dies (SIGKILL: at once) or stops
+    (SIGSTOP: after a second without its heartbeat)."""
+    path, tele = tmp_path / "nod.npz", tmp_path / "run.jsonl"
+    nodding_trajectory(robot, seconds=20.0, fps=50.0)[0].save(path)
+    d = pair[1]
+    play = dyadbot_cli("play", str(path), "--force", "--quiet", "--port", f"reachy-mini={d.address}",
+                       "--telemetry", str(tele))
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (tele.exists() and '"telemetry"' in tele.read_text()):
+            assert play.poll() is None, play.stderr.read()
+            time.sleep(0.05)
+        assert d.motors() == "enabled"
+        t_sig = time.monotonic()
+        play.send_signal(sig)
+        while d.motors() != "disabled" and time.monotonic() - t_sig < 10:
+            time.sleep(0.005)
+        t_off = time.monotonic()
+    finally:
+        play.kill()
+        play.communicate(timeout=30)
+    print(f"\n{sig.name} of dyadbot → motors off (by the guard): {t_off - t_sig:.3f} s")
+    assert d.motors() == "disabled"
+    assert t_off - t_sig <= (0.5 if sig == signal.SIGKILL else 1.6)
+
+
 def test_a_daemon_killed_mid_run_is_one_line_and_the_other_robot_stops_softly(pair, robot, tmp_path):
     victim = wait_ready(launch_daemon(tmp_path / "victim"))
     try:

@@ -25,6 +25,7 @@ from dyadbot.bus.streamer import RobotResult, StreamSettings
 from dyadbot.reachy.address import DaemonAddress
 from dyadbot.reachy.driver import START_SLACK_S, DaemonRobot
 from dyadbot.reachy.errors import DaemonError
+from dyadbot.reachy.guard import Guard
 from dyadbot.robot import RobotDescription
 
 
@@ -45,6 +46,7 @@ class DaemonSession:
         self.control = StopControl(stop_others_on_fault)
         self.robots = {k: DaemonRobot(k, units[k], parsed[k], settings[k], self.control) for k in units}
         self.threads: list[threading.Thread] = []
+        self.guard: Guard | None = None  # turns the motors off if this process dies
         self.warnings: list[str] = []
         self.t0: float | None = None
         self.startup_s = 0.0
@@ -75,6 +77,8 @@ class DaemonSession:
         """Motors on, start moves (one length for all), then the control threads; returns the
         clock's start. Each plan answers `first()`, `n_ticks`, `ended(k)`, `target(k)`."""
         moves: dict[str, str] = {}
+        self.guard = Guard([str(r.address) for r in self.robots.values()])
+        self.guard.armed()
         try:
             for r in self.robots.values():
                 r.arm()
@@ -133,6 +137,10 @@ class DaemonSession:
             th.join(timeout=10.0)
         for r in self.robots.values():
             r.close()
+        if self.guard is not None:  # a robot whose motors did not confirm off: the guard tries again
+            self.guard.done(safe=not any(th.is_alive() for th in self.threads)
+                            and not any(r.result.unanswered for r in self.robots.values()))
+            self.guard = None
 
 
 class _Interrupted(Exception):
