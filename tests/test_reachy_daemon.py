@@ -425,3 +425,36 @@ def test_live_drives_two_reachy_minis_through_their_daemons(pair, robot):
         first = inside.index(True)  # the start move brought it in from the sleep pose ...
         assert all(inside[first:])  # ... and it stayed within the limits from then on
         assert np.ptp(np.array(states[first:]), axis=0).max() > 0.01  # it moved with the voices
+
+
+def test_replay_drives_two_reachy_minis_through_their_daemons(pair, tmp_path, capsys):
+    """`replay MOTION --port ...`: retarget, the MuJoCo check, then both daemons, one per seat."""
+    from dyadbot.cli.main import main
+    from dyadbot.demo_motion import scripted_exchange
+
+    motion = tmp_path / "talk.npz"
+    scripted_exchange(duration=2.0).save(motion)
+    code = main(["replay", str(motion), "--robots", "reachy-mini,reachy-mini",
+                 "--port", f"reachy-mini@1={pair[1].address}", "--port", f"reachy-mini@0={pair[0].address}"])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    summary = [line for line in err.splitlines() if " on daemon://" in line]
+    assert sorted(line.split(" on ")[0] for line in summary) == list(KEYS), err
+    for key, d in zip(KEYS, pair, strict=True):  # each seat on the daemon it was given
+        line = next(x for x in summary if x.startswith(key))
+        assert f"on {d.address}:" in line and "stopped (rest: end of trajectory), motors off" in line, line
+    assert [d.motors() for d in pair] == ["disabled", "disabled"]
+
+
+def test_run_and_live_refuse_an_absent_daemon_before_any_long_work(capsys):
+    from reachy_daemons import free_port
+
+    wav = "dyadbot/examples/conversation.wav"
+    where = f"daemon://127.0.0.1:{free_port()}"
+    for args in (["run", wav, "--robots", "reachy-mini,reachy-mini", "--port", f"reachy-mini={where}"],
+                 ["live", "--input-file", wav, "--robots", "reachy-mini,reachy-mini", "--port", f"reachy-mini={where}",
+                  "--emulate"]):
+        t0 = time.monotonic()
+        code, lines = _cli(capsys, *args)
+        assert code == 2 and len(lines) == 1 and f"no Reachy Mini daemon answers at {where}" in lines[0], lines
+        assert time.monotonic() - t0 < 10  # no generation, no model loaded
