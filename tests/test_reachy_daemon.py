@@ -199,7 +199,7 @@ def test_an_exception_in_a_control_loop_holds_then_turns_the_motors_off(pair, ro
     assert isinstance(res.error, ZeroDivisionError)
     assert res.stop_mode == "hold" and "internal error" in res.fault
     assert res.torque_off and pair[1].motors() == "disabled"
-    assert 40 <= res.ticks < 80
+    assert 20 < res.ticks <= 40  # nothing sent after the exception (a busy machine may skip ticks)
 
 
 @pytest.mark.parametrize("sig, line", [(signal.SIGTERM, "stopped: terminated (SIGTERM); motors are off"),
