@@ -77,3 +77,17 @@ def test_two_robots_of_one_name_play_on_two_buses():
     for key, want in (("desk-dxl@0", q[k]), ("desk-dxl@1", 2 * rest - q[k])):
         assert np.abs(peak[key] - want).max(axis=1).min() < 0.02, key  # each played its own seat
         assert report.robots[key].torque_off and not report.robots[key].unanswered
+
+
+def test_play_dry_run_of_two_robots_of_one_name(tmp_path, capsys):
+    from dyadbot.cli.main import main
+
+    robot = load_robot("desk-dxl")
+    one = gentle_trajectory([robot], seconds=0.6)
+    path = tmp_path / "two.npz"
+    Trajectory(one.fps, (one.tracks[0], one.tracks[0])).save(path)
+    code = main(["play", str(path), "--dry-run", "--force", "--fault-after-ms", "600"])
+    err = capsys.readouterr().err
+    assert code == 0, err
+    assert "dry run: streaming to emulated buses desk-dxl@0=" in err and ", desk-dxl@1=" in err, err
+    assert sum(line.startswith(("desk-dxl@0 on ", "desk-dxl@1 on ")) for line in err.splitlines()) == 2, err

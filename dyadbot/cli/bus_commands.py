@@ -266,12 +266,14 @@ def cmd_play(args) -> int:
 
 def _dry_run(traj, args, robots) -> int:
     from dyadbot.bus.emulator import BusEmulator
+    from dyadbot.seats import seat_keys
 
-    names = list(parse_ports(args.port, traj.robots)) if args.port else list(traj.robots)
+    keys = seat_keys(traj.robots)  # the robot of each seat, by its key (dyadbot.seats)
+    names = list(parse_ports(args.port, traj.robots)) if args.port else list(keys)
     if not args.force:  # the same check as on hardware
         _check(traj, robots)
-    by_name = {r.name: r for r in robots}
-    emulators = [BusEmulator.for_robot(by_name[n]).start() for n in names]
+    by_key = dict(zip(keys, robots, strict=True))
+    emulators = [BusEmulator.for_robot(by_key[n]).start() for n in names]
     try:
         specs = [f"{n}={e.path}" for n, e in zip(names, emulators, strict=True)]
         if not args.quiet:
