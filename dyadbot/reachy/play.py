@@ -61,7 +61,8 @@ def play_on_daemons(traj: Trajectory, units: Mapping[str, tuple[int, RobotDescri
         elif writer:
             _write_summaries(writer, session)
             writer.close()
-    results = session.results if session.started else {}
+    results = (session.results if session.started  # else: stopped during the start move, motors off
+               else {k: r.result for k, r in session.robots.items() if r.armed})
     report = PlayReport(results, interrupted=control.interrupted, stop_reason=control.reason,
                         fault=control.first_fault, warnings=session.warnings)
     errors = [r.error for r in results.values() if r.error is not None]
