@@ -458,3 +458,27 @@ def test_run_and_live_refuse_an_absent_daemon_before_any_long_work(capsys):
         code, lines = _cli(capsys, *args)
         assert code == 2 and len(lines) == 1 and f"no Reachy Mini daemon answers at {where}" in lines[0], lines
         assert time.monotonic() - t0 < 10  # no generation, no model loaded
+
+
+def test_ctrl_c_during_the_start_move_stops_it_with_the_motors_off(pair, robot, tmp_path):
+    d = pair[0]
+    d.put_to_sleep_pose()  # the start move from here takes 1.8 s
+    path = tmp_path / "nod.npz"
+    nodding_trajectory(robot, seconds=5.0, fps=50.0)[0].save(path)
+    asleep = d.state()["antennas"]
+    play = dyadbot_cli("play", str(path), "--force", "--quiet", "--port", f"reachy-mini={d.address}")
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and np.abs(d.state()["antennas"] - asleep).max() < 0.2:
+            assert play.poll() is None, play.stderr.read()
+            time.sleep(0.02)
+        play.send_signal(signal.SIGINT)
+        _, err = play.communicate(timeout=30)
+    finally:
+        if play.poll() is None:
+            play.kill()
+    assert play.returncode == 130, err
+    assert err.strip().splitlines()[-1] == "stopped: interrupted (Ctrl-C); motors are off", err
+    assert d.motors() == "disabled"
+    a, b = d.state(), (time.sleep(0.2), d.state())[1]
+    assert np.allclose(a["antennas"], b["antennas"]) and np.abs(a["antennas"]).min() > 0.3  # stopped midway
