@@ -20,6 +20,9 @@ from dyadbot.cli.common import command, trajectory_robots_arg
 from dyadbot.errors import InputError
 
 EXIT_FAULT = 1
+PORT_HELP = ("where each robot is: ROBOT=SERIAL_PORT (desk-dxl=/dev/ttyUSB0) or, for a Reachy Mini, "
+             "ROBOT=daemon://HOST:PORT (its reachy-mini-daemon); two robots of one name: give ROBOT=... "
+             "twice (seats in order) or ROBOT@SEAT=... (seat 0 or 1). Repeatable")
 
 
 # --- argument helpers ----------------------------------------------------------------------
@@ -68,10 +71,30 @@ def _output_npz(path: str) -> Path:
     return check_writable(p, "output")  # before the servos are touched, not after the recording
 
 
-def require_port(path: str) -> None:
+def require_port(path: str, daemon_ok: bool = True) -> None:
+    """A serial port that exists, or (`daemon_ok`) a Reachy Mini daemon (`daemon://HOST:PORT`)
+    that answers and runs: checked before any long work, so a wrong one is one line, exit 2."""
     from dyadbot.bus.errors import PortNotFoundError
+    from dyadbot.reachy.address import DaemonAddress, is_daemon_address, looks_like_url
     from dyadbot.serial_path import serial_port_problem
 
+    if is_daemon_address(path) and not daemon_ok:
+        raise PortNotFoundError(f"--port {path}: this command works on a serial servo bus; a Reachy Mini "
+                                "behind its daemon is driven only by play, replay, run and live")
+    if is_daemon_address(path):
+        from dyadbot.reachy.daemon_client import DaemonClient, require_requests_and_websockets
+
+        address = DaemonAddress.parse(path)
+        require_requests_and_websockets()
+        client = DaemonClient(address)
+        try:
+            client.status()
+        finally:
+            client.close()
+        return
+    if looks_like_url(path):
+        raise PortNotFoundError(f"--port {path}: a Reachy Mini daemon is named daemon://HOST:PORT "
+                                "(e.g. daemon://localhost:8000), a servo bus by its serial port")
     if not os.path.exists(path):
         raise PortNotFoundError(
             f"serial port {path} does not exist; plug in the USB adapter and check the name "
@@ -83,10 +106,14 @@ def require_port(path: str) -> None:
 
 
 def parse_ports(specs: list[str] | None, robot_names: tuple[str, ...]) -> dict[str, str]:
-    """['desk-dxl=/dev/ttyUSB0', ...] → {robot: port}. A bare path is allowed for a
-    single-robot trajectory."""
+    """['desk-dxl=/dev/ttyUSB0', ...] → {seat key: where} (dyadbot.seats). WHERE is a serial
+    port or a Reachy Mini daemon (`daemon://HOST:PORT`). A bare WHERE is allowed for a
+    single-robot trajectory; where two robots share a name, `NAME=WHERE` given twice fills
+    their seats in order, and `NAME@SEAT=WHERE` names one seat."""
     from dyadbot.bus.errors import BusError, TrajectoryMismatchError
+    from dyadbot.seats import seat_keys, seat_of, split_key
 
+    keys = seat_keys(robot_names)
     ports: dict[str, str] = {}
     for spec in specs or []:
         if "=" in spec:
@@ -95,25 +122,39 @@ def parse_ports(specs: list[str] | None, robot_names: tuple[str, ...]) -> dict[s
             name, path = robot_names[0], spec.strip()
         else:
             raise BusError(f"--port {spec!r}: say which robot it drives, e.g. --port "
-                           f"{robot_names[0]}={spec} (the trajectory has {', '.join(robot_names)})")
+                           f"{keys[0]}={spec} (the trajectory has {', '.join(keys)})")
         if not name or not path:
             raise BusError(f"--port {spec!r}: expected ROBOT=PATH, e.g. desk-dxl=/dev/ttyUSB0")
-        if name not in robot_names:
+        try:
+            bare, seat = split_key(name)
+        except ValueError as e:
+            raise BusError(f"--port {spec!r}: {e}") from None
+        if bare not in robot_names:
             raise TrajectoryMismatchError(
-                f"--port {spec!r}: the trajectory has no track for robot {name!r} (it has "
-                f"{', '.join(robot_names)}); it was made for other robots — retarget it for {name}")
-        if name in ports:
-            raise BusError(f"--port names robot {name!r} twice")
+                f"--port {spec!r}: the trajectory has no track for robot {bare!r} (it has "
+                f"{', '.join(robot_names)}); it was made for other robots — retarget it for {bare}")
+        if seat is None and robot_names.count(bare) > 1:  # the next seat of that name, in order
+            free = [k for k, n in zip(keys, robot_names, strict=True) if n == bare and k not in ports]
+            if not free:
+                raise BusError(f"--port names robot {bare!r} more often than the trajectory has seats for it")
+            key = free[0]
+        else:
+            try:
+                key = keys[seat_of(name, robot_names)]
+            except ValueError as e:
+                raise BusError(f"--port {spec!r}: {e}") from None
+        if key in ports:
+            raise BusError(f"--port names robot {key!r} twice")
         if path in ports.values():
             raise BusError(f"--port {path} is given for two robots; each robot needs its own bus")
-        ports[name] = path
+        ports[key] = path
     return ports
 
 
 def _settings(args):
     from dyadbot.bus.streamer import StreamSettings
 
-    rate = _number(getattr(args, "control_rate", 100.0), "--control-rate", 1.0, 1000.0)
+    rate = _number(getattr(args, "control_rate", None) or 100.0, "--control-rate", 1.0, 1000.0)
     return StreamSettings(rate_hz=rate, realtime=bool(getattr(args, "realtime", False)),
                           fault_after_s=fault_after_arg(args))
 
@@ -166,8 +207,10 @@ def play_on_ports(traj, port_specs: list[str] | None, args, robots=None) -> int:
         parent = Path(telemetry).parent
         if str(parent) and not parent.is_dir():
             raise InputError(f"--telemetry {telemetry}: folder {parent} does not exist")
+    given_rate = getattr(args, "control_rate", None)
     options = PlayOptions(
         settings=_settings(args),
+        daemon_rate_hz=_number(given_rate, "--control-rate", 1.0, 1000.0) if given_rate else None,
         stop_others_on_fault=not getattr(args, "no_stop_other", False),
         telemetry_path=telemetry,
         status=False if quiet else None,
@@ -196,7 +239,8 @@ def print_outcome(report, quiet: bool, lost_input: str | None = None) -> int:
     elif lost_input:
         print(f"error: {lost_input}", file=sys.stderr)
     elif report.interrupted:
-        print(f"stopped: {report.stop_reason}; torque is off", file=sys.stderr)
+        daemons = report.robots and all(str(r.port).startswith("daemon://") for r in report.robots.values())
+        print(f"stopped: {report.stop_reason}; {'motors are' if daemons else 'torque is'} off", file=sys.stderr)
     return report.exit_code
 
 
@@ -222,12 +266,14 @@ def cmd_play(args) -> int:
 
 def _dry_run(traj, args, robots) -> int:
     from dyadbot.bus.emulator import BusEmulator
+    from dyadbot.seats import seat_keys
 
-    names = list(parse_ports(args.port, traj.robots)) if args.port else list(traj.robots)
+    keys = seat_keys(traj.robots)  # the robot of each seat, by its key (dyadbot.seats)
+    names = list(parse_ports(args.port, traj.robots)) if args.port else list(keys)
     if not args.force:  # the same check as on hardware
         _check(traj, robots)
-    by_name = {r.name: r for r in robots}
-    emulators = [BusEmulator.for_robot(by_name[n]).start() for n in names]
+    by_key = dict(zip(keys, robots, strict=True))
+    emulators = [BusEmulator.for_robot(by_key[n]).start() for n in names]
     try:
         specs = [f"{n}={e.path}" for n, e in zip(names, emulators, strict=True)]
         if not args.quiet:
@@ -244,7 +290,7 @@ def cmd_scan(args) -> int:
     from dyadbot.bus.scan import scan_port
     from dyadbot.robot import PROTOCOLS
 
-    require_port(args.port)
+    require_port(args.port, daemon_ok=False)
     protocols = PROTOCOLS if args.protocol == "all" else (args.protocol,)
     bauds = [int(_number(b, "--baud", 1, 10_000_000)) for b in args.baud.split(",")] if args.baud else None
     ids = _ids(args.ids)
@@ -270,7 +316,7 @@ def cmd_calibrate(args) -> int:
 
     robot = load_robot(args.robot)
     out = Path(args.output) if args.output else calibration_path(robot.name)
-    require_port(args.port)
+    require_port(args.port, daemon_ok=False)
     rb = open_robot(robot, args.port, calibration=None)
     try:
         unconfirmed = torque_off_all(rb)
@@ -308,7 +354,7 @@ def cmd_record(args) -> int:
     out = _output_npz(args.output)
     fps = _number(args.fps, "--fps", 1.0, 1000.0)
     duration = _number(args.duration, "--duration", 0.05, 24 * 3600.0) if args.duration is not None else None
-    require_port(args.port)
+    require_port(args.port, daemon_ok=False)
     rb = open_robot(robot, args.port)
     show = sys.stderr.isatty() and not args.quiet
 
@@ -408,11 +454,12 @@ def register(sub) -> None:
                 "dyadbot play talk_traj.npz --port desk-dxl=/dev/ttyUSB0 --port desk-sts=/dev/ttyUSB1", _faults_exit_1(cmd_play))
     p.add_argument("trajectory", help="trajectory file (.npz)")
     trajectory_robots_arg(p)
-    p.add_argument("--port", action="append", metavar="ROBOT=PATH",
-                   help="serial port per robot, e.g. desk-dxl=/dev/ttyUSB0 (repeatable)")
+    p.add_argument("--port", action="append", metavar="ROBOT=WHERE", help=PORT_HELP)
     p.add_argument("--force", action="store_true", help="play even when the MuJoCo check fails")
     p.add_argument("--dry-run", action="store_true", help="stream to emulated buses instead of hardware")
-    p.add_argument("--control-rate", default="100", help="control loop rate in Hz (default 100)")
+    p.add_argument("--control-rate", default=None,
+                   help="control loop rate in Hz (default 100 on a serial bus, 50 through a Reachy Mini "
+                        "daemon: its own control loop's rate)")
     p.add_argument("--telemetry", help="write telemetry as JSON lines to this file")
     p.add_argument("--no-stop-other", action="store_true",
                    help="a fault on one robot stops only that robot (default: both)")
