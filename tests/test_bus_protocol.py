@@ -119,6 +119,7 @@ def test_servos_ignore_a_port_at_another_baud_rate():
 def test_emulator_wire_timing_delays_replies_by_their_bytes():
     robot = robots()[0]
     ids = [j.id for j in robot.joints]
+    wire_time = (14 + len(ids) + len(ids) * 15) * 10 / 57_600
     for wire in (False, True):
         with BusEmulator.for_robot(robot, wire_timing=wire) as emu:
             bus = ServoBus(vendor_for("dynamixel2"), emu.path, 57_600, timeout_ms=20)
@@ -126,16 +127,19 @@ def test_emulator_wire_timing_delays_replies_by_their_bytes():
                 s.regs[8] = 1  # servos at 57600 baud
                 s.regs[9] = 0  # no return delay
             bus.open()
-            t0 = time.perf_counter()
-            for _ in range(5):
-                assert bus.sync_read("present_position", ids) is not None
-            per_read = (time.perf_counter() - t0) / 5
-            bus.close()
-        wire_time = (14 + len(ids) + len(ids) * 15) * 10 / 57_600
+            try:
+                reads = []
+                for _ in range(10):
+                    t0 = time.perf_counter()
+                    assert bus.sync_read("present_position", ids) is not None
+                    reads.append(time.perf_counter() - t0)
+            finally:
+                bus.close()  # a failed assert must not leave the port locked for later tests
+        # the fastest read: a busy machine only ever makes reads slower
         if wire:
-            assert per_read >= 0.95 * wire_time
+            assert min(reads) >= 0.95 * wire_time
         else:
-            assert per_read < wire_time
+            assert min(reads) < wire_time
 
 
 def test_wire_budget_from_packet_sizes():
