@@ -37,16 +37,23 @@ from dyadbot.motion import DyadMotion  # noqa: E402
 from dyadbot.robot import RobotDescription  # noqa: E402
 from dyadbot.trajectory import Trajectory  # noqa: E402
 from sim import skeleton  # noqa: E402
-from sim.scene import CAMERA, FLOOR_GRID, MIN_ASPECT, Scene, build_scene, look_at_quat  # noqa: E402
+from sim.scene import (  # noqa: E402
+    CAMERA,
+    FLOOR_GRID,
+    MIN_ASPECT,
+    Scene,
+    build_scene,
+    look_at_quat,
+    pose_robots,
+)
 from sim.simulate import simulate  # noqa: E402
-from sim.tracks import match_tracks  # noqa: E402
+from sim.tracks import interpolate, match_tracks  # noqa: E402
 
 VIDEO_SUFFIXES = (".mp4", ".mkv", ".mov")
 VIDEO_MESH_FACES = 3000  # faces per visual-only mesh in video scenes (`sim.mesh_detail`)
 PEOPLE_CAMERA = "people"
 VIEWS = ("side", "front", "both")  # what the robot panel shows (`view_layout`)
 DEFAULT_VIEW = "both"
-_PERSON_RGBA = (np.array([0.93, 0.55, 0.25, 1.0]), np.array([0.30, 0.58, 0.90, 1.0]))
 
 
 def render_video(traj: Trajectory, out_path: str | os.PathLike,
@@ -81,7 +88,7 @@ def render_video(traj: Trajectory, out_path: str | os.PathLike,
         command = simulate(scene, command, traj.times).qpos
     n_frames = max(1, int(round(traj.duration * fps)))
     t_video = np.arange(n_frames) / fps
-    qpos = _interpolate(times, command, t_video)
+    qpos = interpolate(times, command, t_video)
 
     robot_w = width if motion is None else _even(width // 2)
     with contextlib.ExitStack() as stack:
@@ -123,14 +130,6 @@ def _check_view(view: str) -> None:
 
 def _even(n: int) -> int:
     return n - n % 2
-
-
-def _interpolate(times: np.ndarray, q: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Linear interpolation of every column of q (N, J) at times t (held at the ends)."""
-    idx = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
-    span = times[idx + 1] - times[idx]
-    w = np.clip((t - times[idx]) / span, 0.0, 1.0)[:, None]
-    return q[idx] * (1 - w) + q[idx + 1] * w
 
 
 def _fovy_for(fovy: float, aspect: float, frame_aspect: float = MIN_ASPECT) -> float:
@@ -207,8 +206,6 @@ class _RobotPanel:
         self.model = scene.model
         self.data = mujoco.MjData(self.model)
         self.data.qpos[:] = scene.rest_qpos()
-        self.adr = scene.qpos_adr
-        self.assembler = scene.assembler
         self.frame = np.zeros((height, width, 3), np.uint8)
         self.fovy = self.model.cam_fovy.copy()  # widened below for the view, restored on close
         self.views = []  # (camera, rows, columns, renderer)
@@ -225,11 +222,7 @@ class _RobotPanel:
 
     def render(self, q: np.ndarray) -> np.ndarray:
         """The panel's image for joint positions `q`; the next call may reuse its buffer."""
-        if self.assembler.active:
-            self.assembler.move(self.data, self.adr, q)
-        else:
-            self.data.qpos[self.adr] = q
-        mujoco.mj_forward(self.model, self.data)
+        pose_robots(self.scene, self.data, q)
         if len(self.views) == 1:
             return self._film(self.views[0][0], self.views[0][3])
         for cam, rows, cols, renderer in self.views:
@@ -296,7 +289,7 @@ class _PeoplePanel:
         self.pos, rot = skeleton.world_joints(motion)
         self.head = self.pos[:, :, skeleton.HEAD] + rot[:, :, skeleton.HEAD] @ skeleton.HEAD_CENTRE
         self.speaking = np.asarray(motion.speaking)
-        self.seat_colour = [_PERSON_RGBA[p if motion.n_people == 2 else 0] for p in range(motion.n_people)]
+        self.n_people = motion.n_people
         self.renderer = _make_renderer(self.model, width, height)
         self._eye = np.eye(3).reshape(-1)
         self._zero = np.zeros(3)
@@ -306,10 +299,8 @@ class _PeoplePanel:
         self.renderer.update_scene(self.data, camera=PEOPLE_CAMERA)
         scn = self.renderer.scene
         for p in range(self.pos.shape[0]):
-            rgba = self.seat_colour[p].copy()
-            if not self.speaking[p, f]:
-                rgba[:3] = 0.55 * rgba[:3] + 0.25  # listeners are drawn paler
-            rgba = rgba.astype(np.float32)
+            rgba = np.append(skeleton.person_rgb(p, self.n_people, bool(self.speaking[p, f])),
+                             1.0).astype(np.float32)
             joints = self.pos[p, f]
             for j, radius in skeleton.BONES:
                 self._add(scn, mujoco.mjtGeom.mjGEOM_CAPSULE, rgba, radius,

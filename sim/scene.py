@@ -142,6 +142,18 @@ class Scene:
         return f"{bname}:geom{int(g) - first}"
 
 
+def pose_robots(scene: Scene, data: mujoco.MjData, q: np.ndarray) -> None:
+    """Put every seat's joints at `q` (robot.toml order, seat by seat) and compute the pose
+    of every body (`mj_forward`). Closed chains are closed by solving their passive joints
+    from `data`'s current pose (`sim.assemble`), so consecutive calls follow the mechanism.
+    The video and the web viewer pose the robots with it."""
+    if scene.assembler.active:
+        scene.assembler.move(data, scene.qpos_adr, q)
+    else:
+        data.qpos[scene.qpos_adr] = q
+    mujoco.mj_forward(scene.model, data)
+
+
 def robot_spec(robot: RobotDescription) -> mujoco.MjSpec:
     """The robot's MJCF as an `MjSpec`, with limits, damping, armature and actuators added.
 

@@ -84,3 +84,14 @@ BONES: tuple[tuple[int, float], ...] = tuple(
 HEAD = L.joint_index("head")
 HEAD_CENTRE = np.array([0.0, 0.09, 0.02])  # head sphere centre in the head joint's frame
 HEAD_RADIUS = 0.095
+
+# Colours of the people (RGB in 0..1): person 0 orange, person 1 blue; a listener is drawn
+# paler than a speaker (the video and the web viewer draw them alike).
+PERSON_RGB = (np.array([0.93, 0.55, 0.25]), np.array([0.30, 0.58, 0.90]))
+
+
+def person_rgb(person: int, n_people: int, speaking: bool) -> np.ndarray:
+    """The colour person `person` of `n_people` is drawn in: full while speaking, paler
+    while listening. One person alone gets person 0's colour."""
+    rgb = PERSON_RGB[person if n_people == 2 else 0].copy()
+    return rgb if speaking else 0.55 * rgb + 0.25

@@ -1,4 +1,5 @@
-"""Pair a trajectory's tracks with robot descriptions, columns in robot.toml joint order."""
+"""Pair a trajectory's tracks with robot descriptions, columns in robot.toml joint order, and
+sample them at any time (`interpolate`)."""
 
 from __future__ import annotations
 
@@ -56,3 +57,13 @@ def match_tracks(traj: Trajectory, robots: list[RobotDescription] | None = None)
         cols = [have.index(j) for j in want]
         out.append(MatchedTrack(robot, np.ascontiguousarray(tr.positions[:, cols])))
     return out
+
+
+def interpolate(times: np.ndarray, q: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Linear interpolation of every column of q (N, J) at times t (held at the ends).
+
+    The video (`sim.render`) and the web viewer (`dyadbot.view`) pose the robots with it."""
+    idx = np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2)
+    span = times[idx + 1] - times[idx]
+    w = np.clip((t - times[idx]) / span, 0.0, 1.0)[:, None]
+    return q[idx] * (1 - w) + q[idx + 1] * w
