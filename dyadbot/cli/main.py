@@ -18,6 +18,7 @@ from dyadbot.errors import InputError
 # Modules that contribute sub-commands, in the order they appear in `dyadbot --help`.
 COMMAND_MODULES = (
     "dyadbot.cli.replay_commands",
+    "dyadbot.cli.view_commands",
     "dyadbot.cli.bus_commands",
     "dyadbot.cli.corpus_commands",
     "dyadbot.cli.data_commands",
