@@ -132,9 +132,10 @@ def _even(n: int) -> int:
     return n - n % 2
 
 
-def _fovy_for(fovy: float, aspect: float, frame_aspect: float = MIN_ASPECT) -> float:
+def fovy_for(fovy: float, aspect: float, frame_aspect: float = MIN_ASPECT) -> float:
     """Widen a camera's vertical field of view for images narrower than what it frames
-    (`frame_aspect`, width/height), so everything it frames stays in view."""
+    (`frame_aspect`, width/height), so everything it frames stays in view (the video's cameras
+    and the web viewer's presets)."""
     if aspect >= frame_aspect:
         return fovy
     half = np.arctan(np.tan(np.radians(fovy) / 2) * frame_aspect / aspect)
@@ -213,7 +214,7 @@ class _RobotPanel:
         try:
             for cam, x, y, w, h in view_layout(scene, view, width, height):
                 cid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, cam)
-                self.model.cam_fovy[cid] = _fovy_for(float(self.model.cam_fovy[cid]), w / h,
+                self.model.cam_fovy[cid] = fovy_for(float(self.model.cam_fovy[cid]), w / h,
                                                      scene.frame_aspect.get(cam, MIN_ASPECT))
                 self.views.append((cam, slice(y, y + h), slice(x, x + w), _make_renderer(self.model, w, h)))
         except BaseException:
@@ -282,7 +283,7 @@ class _PeoplePanel:
     def __init__(self, motion: DyadMotion, t_video: np.ndarray, width: int, height: int):
         self.model = people_model()
         cam = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, PEOPLE_CAMERA)
-        self.model.cam_fovy[cam] = _fovy_for(float(self.model.cam_fovy[cam]), width / height)
+        self.model.cam_fovy[cam] = fovy_for(float(self.model.cam_fovy[cam]), width / height)
         self.data = mujoco.MjData(self.model)
         mujoco.mj_forward(self.model, self.data)
         self.frame_of = np.clip(np.rint(t_video * motion.fps).astype(int), 0, motion.n_frames - 1)

@@ -23,7 +23,17 @@ class CameraPreset:
     position: tuple[float, float, float]
     look_at: tuple[float, float, float]
     fov: float
+    frame_aspect: float = 1.2  # width/height it frames; narrower views get a wider fov
     up: tuple[float, float, float] = (0.0, 0.0, 1.0)
+
+    def fov_for(self, aspect: float) -> float:
+        """The vertical fov (rad) for a view of this width/height: widened, as the video
+        widens its cameras (`sim.render.fovy_for`), so a narrow window keeps it all."""
+        from sim.render import fovy_for
+
+        if not aspect > 0:
+            return self.fov
+        return float(np.radians(fovy_for(float(np.degrees(self.fov)), aspect, self.frame_aspect)))
 
 
 def presets(scene, data, people: bool) -> tuple[CameraPreset, ...]:
@@ -31,7 +41,7 @@ def presets(scene, data, people: bool) -> tuple[CameraPreset, ...]:
     people, so "All" and "Top" take them in."""
     import mujoco
 
-    from sim.scene import CAMERA, TABLE_HEIGHT
+    from sim.scene import CAMERA, MIN_ASPECT, TABLE_HEIGHT
 
     model = scene.model
     height = max(s.height for s in scene.sizes)
@@ -42,7 +52,8 @@ def presets(scene, data, people: bool) -> tuple[CameraPreset, ...]:
         pos = np.array(data.cam_xpos[cid])
         forward = -np.array(data.cam_xmat[cid]).reshape(3, 3)[:, 2]
         look = pos + forward * max(float(np.dot(target - pos, forward)), 0.05)
-        return CameraPreset(label, _t(pos), _t(look), float(np.radians(model.cam_fovy[cid])))
+        return CameraPreset(label, _t(pos), _t(look), float(np.radians(model.cam_fovy[cid])),
+                            float(scene.frame_aspect.get(name, MIN_ASPECT)))
 
     centre = np.array([0.0, 0.0, TABLE_HEIGHT + height / 2])
     out.append(from_camera("Side", CAMERA, centre))
@@ -54,13 +65,13 @@ def presets(scene, data, people: bool) -> tuple[CameraPreset, ...]:
     if people:
         y_mid = PEOPLE_OFFSET[1] / 2
         out.append(CameraPreset("Top", (0.0, y_mid - 0.2, 3.6), (0.0, y_mid, TABLE_HEIGHT),
-                                np.radians(45)))
+                                np.radians(45), 1.0))
         out.append(CameraPreset("All", (0.0, -2.2, 1.9), (0.0, PEOPLE_OFFSET[1] * 0.45, 1.0),
-                                np.radians(50)))
+                                np.radians(50), 1.3))
     else:
         h = TABLE_HEIGHT + max(1.6, 4.0 * reach)
         out.append(CameraPreset("Top", (0.0, -0.05 * h, h), (0.0, 0.0, TABLE_HEIGHT),
-                                np.radians(45)))
+                                np.radians(45), 1.2))
     return tuple(out)
 
 

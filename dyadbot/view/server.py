@@ -146,12 +146,16 @@ class Viewer:
         first = self.presets[-1]
         cam = server.initial_camera
         cam.position, cam.look_at, cam.fov = first.position, first.look_at, first.fov
+        server.on_client_connect(lambda client: self.apply_camera(client, first))
         self._build_panel()
 
     def _build_panel(self) -> None:
         gui = self.server.gui
         v = self.view
-        gui.configure_theme(control_width="large")
+        # the panel docked at the right edge (the canvas beside it, not under it); no share
+        # button: sharing goes through viser's relay on the internet, and this page is local
+        gui.configure_theme(control_width="large", show_share_button=False)
+        gui.main_panel.dock_right()
         gui.add_markdown(f"**{_md(v.title)}** — {v.duration:.1f} s; "
                          + ", ".join(f"{'AB'[i]}: {r.name}" for i, r in enumerate(v.robots)))
         with gui.add_folder("Timeline"):
@@ -216,10 +220,12 @@ class Viewer:
 
     @staticmethod
     def apply_camera(client, preset) -> None:
-        """Move one browser's camera to a preset."""
+        """Move one browser's camera to a preset (its fov widened for a narrow window)."""
+        cam = client.camera
+        aspect = cam.image_width / cam.image_height if cam.image_height else 0.0
         with client.atomic():
             client.camera.up_direction = preset.up
-            client.camera.fov = preset.fov
+            client.camera.fov = preset.fov_for(aspect)
             client.camera.position = preset.position
             client.camera.look_at = preset.look_at
 
