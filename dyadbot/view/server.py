@@ -73,6 +73,8 @@ class Viewer:
         self._curve_seat_wanted = 0
         self.ticks = 0  # loop iterations, for figures
         self.failure: BaseException | None = None  # what stopped the loop, if anything
+        self._shown = {"robot": True, "person": True}
+        self._hidden_seat: int | None = None
 
     # --- life cycle ---------------------------------------------------------------------------
     def start(self) -> Viewer:
@@ -184,7 +186,7 @@ class Viewer:
                                          ("person", "people", v.motion is not None)):
                 if present:
                     box = gui.add_checkbox(label, initial_value=True)
-                    box.on_update(lambda e, kind=kind: self.stage.set_visible(kind, None, e.target.value))
+                    box.on_update(lambda e, kind=kind: self._show(kind, e.target.value))
         with gui.add_folder("Joint curves"):
             names = tuple(f"{'AB'[i]}: {r.name}" for i, r in enumerate(v.robots))
             self.curve_robot = gui.add_dropdown("robot", names, initial_value=names[0])
@@ -216,7 +218,22 @@ class Viewer:
         preset = next((p for p in self.presets if p.name == event.target.value), None)
         if preset is None or event.client is None:
             return
-        self.apply_camera(event.client, preset)
+        self.choose_camera(event.client, preset)
+
+    def choose_camera(self, client, preset) -> None:
+        """What a camera button does: that browser's camera to the preset, and the partner
+        hidden while a front preset is on."""
+        self._hidden_seat = preset.hides
+        self._show("robot", self._shown["robot"])
+        self.apply_camera(client, preset)
+
+    def _show(self, kind: str, visible: bool) -> None:
+        """The "Show" boxes, and the partner a front preset leaves out (for every browser:
+        the scene is shared)."""
+        self._shown[kind] = bool(visible)
+        self.stage.set_visible(kind, None, bool(visible))
+        if kind == "robot" and visible and self._hidden_seat is not None:
+            self.stage.set_visible("robot", self._hidden_seat, False)
 
     @staticmethod
     def apply_camera(client, preset) -> None:
