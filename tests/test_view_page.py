@@ -191,3 +191,68 @@ def test_the_standalone_export_opens_without_a_server(run_folder, browser, tmp_p
     assert abs(now - target) < 0.5 or abs(now - target) > view.duration - 0.5, (now, target)
     assert browser.console_errors() == []
     assert _only_own_requests(browser.requests(), url) == []
+
+
+def test_live_web_shows_the_commanded_robots_and_who_speaks(browser, tmp_path):
+    """`dyadbot live --web` on emulated buses: the page shows the robots moving at their
+    commanded positions and says who speaks as the turn changes; Ctrl-C ends the run (exit
+    130) and the page's port with it."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import urllib.error
+    import urllib.request
+    from pathlib import Path
+
+    import soundfile as sf
+    from live_helpers import SR, conversation
+
+    wav = tmp_path / "talk.wav"
+    # A, B, A, ... every 4.5 s for 144 s: played until the test has seen it (then Ctrl-C)
+    turns = [(k % 2, 4.5 * k + 0.2, 4.5 * k + 3.8) for k in range(32)]
+    sf.write(wav, conversation(144.0, turns).T, SR)
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(root), os.environ.get("PYTHONPATH")])))
+    proc = subprocess.Popen([sys.executable, "-m", "dyadbot.cli.main", "live", "--input-file", str(wav),
+                             "--emulate", "--web", "--web-port", "0", "--duration", "120", "--quiet",
+                             # the emulated buses share a busy machine with the browser
+                             "--fault-after-ms", "2000", "--timeout-ms", "30", "--retries", "3"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    _fresh(browser)
+    err: list[str] = []
+    import threading
+
+    reader = threading.Thread(target=lambda: err.extend(proc.stderr), daemon=True)
+    try:
+        url = None
+        for line in proc.stderr:
+            err.append(line)
+            if "--web: " in line:
+                url = line.split("--web: ")[1].split()[0]
+                break
+        assert url, "no --web line from dyadbot live: " + "".join(err)
+        reader.start()  # the notes that follow, so that the pipe never fills
+        browser.goto(url)
+        browser.wait_for("document.querySelector('canvas') !== null", timeout=60)
+        # turns change every 4.5 s; a software-rendered page on a busy machine draws a frame
+        # a second or less, and its panel follows a frame behind
+        browser.wait_for("document.body.innerText.includes('A speaking')", timeout=120, poll=0.1)
+        first = _canvas(browser, _drawn(browser))
+        assert len(np.unique(first.reshape(-1, 3), axis=0)) > 200, "a blank canvas"
+        browser.wait_for("document.body.innerText.includes('B speaking')", timeout=120, poll=0.1)
+        later = _canvas(browser, _drawn(browser))
+        assert _changed(first, later).sum() > 100, "the robots did not move"
+        assert browser.evaluate("document.querySelectorAll('.uplot').length") > 0
+        assert proc.poll() is None, "the live run ended early: " + "".join(err)
+        assert browser.console_errors() == []
+        assert _only_own_requests(browser.requests(), url.rstrip("/")) == []
+        _fresh(browser)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(timeout=30) == 130, "".join(err)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    with pytest.raises(urllib.error.URLError):
+        urllib.request.urlopen(url, timeout=2)

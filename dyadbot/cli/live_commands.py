@@ -105,6 +105,15 @@ def cmd_live(args) -> int:
     if missing and not args.emulate:
         raise InputError(f"no --port for {', '.join(missing)}: give --port ROBOT=PATH per robot "
                          "(e.g. --port desk-dxl=/dev/ttyUSB0), or --emulate for emulated buses")
+    web = None
+    if args.web:  # the extra and the port are checked before anything moves
+        from dyadbot.cli.view_commands import _port
+        from dyadbot.view.extra import require_viser
+        from dyadbot.view.server import check_port
+
+        require_viser()
+        web = (args.web_host, _port(args.web_port))
+        check_port(*web)
     rate = _number(args.control_rate, "--control-rate", 20, 500)
     delay = None if args.delay_ms is None else _number(args.delay_ms, "--delay-ms", 50, 5000) / 1000
     duration = None if args.duration is None else _number(args.duration, "--duration", 0.5, 86400)
@@ -142,9 +151,16 @@ def cmd_live(args) -> int:
                            timeout_ms=args.timeout_ms, retries=args.retries)
         opts = LiveOptions(rate_hz=rate, delay_s=delay, play=replace(play),
                            telemetry_path=telemetry, status=False if quiet else None,
-                           view=bool(args.view), max_s=duration)
+                           view=bool(args.view), web=web, max_s=duration)
         try:
-            report = run_live(source, model, robots, ports, settings, opts)
+            if web is not None:  # viser prints a banner and a goodbye on stdout
+                import contextlib
+                import io
+
+                with contextlib.redirect_stdout(io.StringIO()):
+                    report = run_live(source, model, robots, ports, settings, opts)
+            else:
+                report = run_live(source, model, robots, ports, settings, opts)
         except BusFault as e:  # found while arming; torque is off again
             print(f"error: {e}", file=sys.stderr)
             return EXIT_FAULT
@@ -171,6 +187,11 @@ def register(sub) -> None:
     p.add_argument("--emulate", action="store_true",
                    help="robots without --port run on emulated servo buses")
     p.add_argument("--view", action="store_true", help="MuJoCo's viewer (needs a display)")
+    p.add_argument("--web", action="store_true",
+                   help="serve a web page of the robots' commanded positions and who speaks "
+                        "(the view extra; docs/viewer.md)")
+    p.add_argument("--web-host", default="127.0.0.1", help="address of the --web page (default 127.0.0.1)")
+    p.add_argument("--web-port", default="8080", help="port of the --web page (default 8080)")
     p.add_argument("--input-file", help="play a recording at real-time pace instead of microphones "
                                         "(stereo: A left, B right; mono: A talks, B listens)")
     p.add_argument("--stereo-as-two", action="store_true",

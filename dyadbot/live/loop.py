@@ -65,6 +65,7 @@ class LiveOptions:
     status: bool | None = None  # one-line status on stderr; None: when stderr is a terminal
     note: Callable[[str], None] | None = None  # one-line notes (default: stderr)
     view: bool = False
+    web: tuple[str, int] | None = None  # (host, port) of the `--web` page (dyadbot.view.live)
     onsets: tuple[int, ...] = ()  # input samples whose answer latency is measured
     slow_step_s: float = 0.0  # tests: extra seconds per generator step (starved compute)
     on_started: Callable[[LiveBuses], None] | None = None  # tests: once the robots run
@@ -306,14 +307,32 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
         from dyadbot.live.viewer import LiveViewer
 
         viewer = LiveViewer.open([r for r in robots if r.name in people], note)
+    web = None
+    if opts.web is not None:  # a taken port is one line before anything moves
+        from dyadbot.view.live import LiveWebView
+        from dyadbot.view.server import ServeOptions
+
+        try:
+            web = LiveWebView.open([r for r in robots if r.name in people],
+                                   ServeOptions(host=opts.web[0], port=opts.web[1]), note)
+        except BaseException:
+            if viewer:
+                viewer.close()
+            buses.close()
+            if writer:
+                writer.discard()
+            raise
+    watched = viewer is not None or web is not None
     show = sys.stderr.isatty() if opts.status is None else opts.status
     control = buses.control
     with _signals(control, play.handle_signals):
         try:
-            buses.start(feeds, status_every_s=0.03 if viewer else 0.25)
+            buses.start(feeds, status_every_s=0.03 if watched else 0.25)
         except BaseException:
             if viewer:
                 viewer.close()
+            if web:
+                web.close()
             if writer:
                 writer.discard()
             raise
@@ -326,7 +345,7 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
         last_parts = 0
         try:
             while buses.alive():
-                buses.join(0.03 if viewer else 0.1)
+                buses.join(0.03 if watched else 0.1)
                 now = time.monotonic()
                 log.update()
                 if opts.max_s is not None and now - t_start >= opts.max_s:
@@ -338,6 +357,10 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
                             viewer.show(q)
                     else:
                         control.request(REST, "viewer closed")
+                if web is not None:
+                    q = buses.positions()
+                    if q:
+                        web.show(q, compute.speaker if compute.frames else None)
                 if now >= next_report:
                     next_report = now + opts.telemetry_every_s
                     report.rss_mb.append((round(now - t_start, 2), round(_rss_mb(), 1)))
@@ -362,6 +385,8 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
             buses.close()
             if viewer is not None:
                 viewer.close()
+            if web is not None:
+                web.close()
             if show:
                 print(file=sys.stderr)
             report.wall_s = time.monotonic() - t_start

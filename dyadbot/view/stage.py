@@ -128,33 +128,26 @@ class Moment:
     speaking: tuple[bool, ...]
 
 
-class Stage:
-    """Builds the scene nodes into a viser `SceneApi` and poses them at any time."""
+class RobotNodes:
+    """The robots (and the table) of a MuJoCo scene as viser nodes, posed from joint angles.
 
-    def __init__(self, scene_api, view: ViewInput):
+    Used by `Stage` (a trajectory's timeline) and by the live page (commanded positions as
+    they happen). `people[i]` names the person driving seat i (None: nobody)."""
+
+    def __init__(self, scene_api, robots, people: tuple[str | None, ...] = ()):
         import mujoco
 
         from sim.render import VIDEO_MESH_FACES
         from sim.scene import build_scene, pose_robots
-        from sim.tracks import match_tracks
 
         self.api = scene_api
-        self.view = view
-        matched = match_tracks(view.trajectory, list(view.robots))
-        self.scene = build_scene([m.robot for m in matched], max_mesh_faces=VIDEO_MESH_FACES)
+        self.robots = list(robots)
+        self.scene = build_scene(self.robots, max_mesh_faces=VIDEO_MESH_FACES)
         self._pose = pose_robots
         self.data = mujoco.MjData(self.scene.model)
         self.data.qpos[:] = self.scene.rest_qpos()
         mujoco.mj_forward(self.scene.model, self.data)
-        self.command = np.concatenate([m.positions for m in matched], axis=1)
-        self.times = view.trajectory.times - view.trajectory.times[0]
-        self.robots = [m.robot for m in matched]
-        self._build_robots()
-        self._build_people()
-        self.last: Moment | None = None
-
-    # --- robots -----------------------------------------------------------------------------
-    def _build_robots(self) -> None:
+        self.people = tuple(people) + (None,) * (len(self.robots) - len(people))
         model = self.scene.model
         meshes = geom_meshes(self.scene)
         bodies = sorted({m.body for m in meshes})
@@ -170,21 +163,73 @@ class Stage:
         self.moving = [b for b in bodies if int(model.body_weldid[b]) != 0]
         geom_of_body = {int(model.geom_bodyid[g]): g for g in range(model.ngeom)}
         self.body_seat = {b: int(self.scene.geom_seat[geom_of_body[b]]) for b in bodies}
-        self.robot_labels = []
-        for seat, robot, size in zip(self.scene.seats, self.robots, self.scene.sizes, strict=True):
+        self.labels = []
+        self._label_text = []
+        for seat, size in zip(self.scene.seats, self.scene.sizes, strict=True):
             base = self.data.xpos[model.body_rootid[model.jnt_bodyid[seat.joint_ids[0]]]]
-            who = self._person_name(seat.index)
-            text = f"{robot.name}" + (f" ← {who}" if who else "")
-            self.robot_labels.append(self.api.add_label(
+            text = self.label_text(seat.index, None)
+            self._label_text.append(text)
+            self.labels.append(self.api.add_label(
                 f"/labels/robot{seat.index}", text,
                 position=(float(base[0]), float(base[1]), float(base[2] + size.height + 0.04)),
                 font_screen_scale=0.8))
 
-    def _person_name(self, seat: int) -> str | None:
-        m = self.view.motion
-        if m is None or seat >= m.n_people:
-            return None
-        return m.names[seat]
+    @property
+    def rest(self) -> np.ndarray:
+        """Every seat's rest pose (robot.toml order, seat by seat)."""
+        return np.concatenate([s.rest for s in self.scene.seats])
+
+    def label_text(self, seat: int, speaking: bool | None) -> str:
+        who = self.people[seat]
+        text = self.robots[seat].name + (f" ← {who}" if who else "")
+        return text if speaking is None else f"{text} · {'speaking' if speaking else 'listening'}"
+
+    def set_labels(self, speaking: tuple[bool | None, ...]) -> None:
+        """Say on each robot's label whether its person speaks (None: say nothing)."""
+        for i, label in enumerate(self.labels):
+            text = self.label_text(i, speaking[i] if i < len(speaking) else None)
+            if text != self._label_text[i]:
+                label.text = text
+                self._label_text[i] = text
+
+    def pose(self, q: np.ndarray) -> None:
+        """Put the robots' joints at q (all seats) and move the moving bodies' frames."""
+        self._pose(self.scene, self.data, q)
+        for b in self.moving:
+            frame = self.frames[b]
+            frame.position = self.data.xpos[b]
+            frame.wxyz = self.data.xquat[b]
+
+    def set_visible(self, index: int | None, visible: bool) -> None:
+        """Show or hide seat `index` (None: every seat) with its label; the table stays."""
+        for b, frame in self.frames.items():
+            seat = self.body_seat[b]
+            if seat >= 0 and (index is None or seat == index):
+                frame.visible = visible
+        for i, label in enumerate(self.labels):
+            if index is None or i == index:
+                label.visible = visible
+
+
+class Stage:
+    """Builds the scene nodes into a viser `SceneApi` and poses them at any time."""
+
+    def __init__(self, scene_api, view: ViewInput):
+        from sim.tracks import match_tracks
+
+        self.api = scene_api
+        self.view = view
+        matched = match_tracks(view.trajectory, list(view.robots))
+        m = view.motion
+        names = tuple(m.names[i] if m is not None and i < m.n_people else None
+                      for i in range(len(matched)))
+        self.robot_nodes = RobotNodes(scene_api, [mt.robot for mt in matched], names)
+        self.scene, self.data = self.robot_nodes.scene, self.robot_nodes.data
+        self.command = np.concatenate([mt.positions for mt in matched], axis=1)
+        self.times = view.trajectory.times - view.trajectory.times[0]
+        self.robots = [mt.robot for mt in matched]
+        self._build_people()
+        self.last: Moment | None = None
 
     # --- people -----------------------------------------------------------------------------
     def _build_people(self) -> None:
@@ -252,12 +297,7 @@ class Stage:
         return self.last
 
     def pose_robots(self, q: np.ndarray) -> None:
-        """Put the robots' joints at q (all seats) and move the moving bodies' frames."""
-        self._pose(self.scene, self.data, q)
-        for b in self.moving:
-            frame = self.frames[b]
-            frame.position = self.data.xpos[b]
-            frame.wxyz = self.data.xquat[b]
+        self.robot_nodes.pose(q)
 
     def _pose_people(self, f: int, speaking: tuple[bool, ...]) -> None:
         from sim import skeleton
@@ -283,13 +323,7 @@ class Stage:
         """Show or hide robot `index` ("robot") or person `index` ("person"), with its
         label; index None: all of that kind. The table stays."""
         if kind == "robot":
-            for b, frame in self.frames.items():
-                seat = self.body_seat[b]
-                if seat >= 0 and (index is None or seat == index):
-                    frame.visible = visible
-            for i, label in enumerate(self.robot_labels):
-                if index is None or i == index:
-                    label.visible = visible
+            self.robot_nodes.set_visible(index, visible)
         elif kind == "person":
             for p, nodes in enumerate(self.people):
                 if index is None or p == index:

@@ -1,0 +1,162 @@
+"""The page of `dyadbot live --web`: the robots at their commanded positions as they happen.
+
+The same scene and panel pieces as `dyadbot view` (the robots as the MuJoCo scene's
+geometry, `stage.RobotNodes`; the camera presets; joint curves against limits), fed by the
+live loop instead of a timeline: `show(positions, speaker)` takes the latest commanded
+position of each robot (`LiveBuses.positions()`, what the bus process last sent) and who
+speaks (the live generator's speaker), poses the scene, labels the robots "speaking" or
+"listening", and keeps the last `HISTORY_S` seconds of every joint for the curves, which
+are redrawn `CURVE_HZ` times a second. There is no sound and no timeline: it is live.
+Nothing moves the robots from the page; it only looks.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from collections.abc import Callable, Mapping
+
+import numpy as np
+
+from dyadbot.view.server import ServeOptions, check_port
+
+HISTORY_S = 10.0  # s of commanded positions the curves show
+CURVE_HZ = 2.0
+POSE_HZ = 20.0  # the scene is posed at most this often (the live loop calls show() ~33 Hz)
+SAMPLE_HZ = 20.0  # history samples kept per second
+
+
+class LiveWebView:
+    """A viser page showing the live robots; the same interface as `dyadbot.live.viewer`'s
+    MuJoCo viewer (`show`, `running`, `close`), plus who speaks."""
+
+    def __init__(self, robots, options: ServeOptions, people: tuple[str, ...] = ("A", "B")):
+        from dyadbot.view.cameras import presets
+        from dyadbot.view.extra import require_viser
+        from dyadbot.view.stage import RobotNodes
+
+        viser = require_viser()
+        check_port(options.host, options.port)
+        self.server = viser.ViserServer(host=options.host, port=options.port,
+                                        label="dyadbot live", verbose=False)
+        try:
+            if options.port and self.server.get_port() != options.port:
+                from dyadbot.view.errors import PortInUse
+
+                raise PortInUse(options.host, options.port)
+            self.options = options
+            self.server.scene.set_up_direction("+z")
+            self.server.scene.add_grid("/floor", width=3.0, height=3.0, cell_size=0.25,
+                                       section_size=1.0, plane="xy")
+            self.nodes = RobotNodes(self.server.scene, robots, people[:len(robots)])
+            self.seats = {s.robot.name: s for s in self.nodes.scene.seats}
+            self.q = self.nodes.rest.copy()
+            self.offsets = np.cumsum([0] + [len(r.joints) for r in robots])
+            self.presets = presets(self.nodes.scene, self.nodes.data, people=False)
+            first = self.presets[0]
+            cam = self.server.initial_camera
+            cam.position, cam.look_at, cam.fov = first.position, first.look_at, first.fov
+            self._build_panel(robots, people)
+        except BaseException:
+            self.server.stop()
+            raise
+        self.history: deque[tuple[float, np.ndarray]] = deque(maxlen=int(HISTORY_S * SAMPLE_HZ))
+        self._t0 = time.monotonic()
+        self._last_sample = self._last_curves = self._last_pose = 0.0
+        self._speaker: int | None = None
+        self.shown = 0  # show() calls, for figures
+
+    @classmethod
+    def open(cls, robots, options: ServeOptions, note: Callable[[str], None]) -> LiveWebView:
+        """Start the page and say where it is (one note line)."""
+        view = cls(robots, options)
+        note(f"--web: {view.url} shows the robots' commanded positions and who speaks")
+        return view
+
+    def _build_panel(self, robots, people) -> None:
+        gui = self.server.gui
+        gui.configure_theme(control_width="large", show_share_button=False)
+        gui.main_panel.dock_right()
+        gui.add_markdown("**live** — " + ", ".join(f"{people[i]}: {r.name}" for i, r in enumerate(robots)))
+        self.status = gui.add_markdown("waiting for the first commands")
+        with gui.add_folder("Camera"):
+            cams = gui.add_button_group("view", tuple(p.name for p in self.presets))
+
+        @cams.on_click
+        def _(event) -> None:
+            preset = next(p for p in self.presets if p.name == event.target.value)
+            if event.client is not None:
+                from dyadbot.view.server import Viewer
+
+                self.nodes.set_visible(None, True)
+                if preset.hides is not None:
+                    self.nodes.set_visible(preset.hides, False)
+                Viewer.apply_camera(event.client, preset)
+
+        with gui.add_folder("Joint curves (last 10 s)"):
+            names = tuple(f"{people[i]}: {r.name}" for i, r in enumerate(robots))
+            self.curve_robot = gui.add_dropdown("robot", names, initial_value=names[0])
+            self.curve_box = gui.add_folder("joints", expand_by_default=True)
+        self._curve_names = names
+        self._curves = None
+        self._curve_seat = -1
+
+    @property
+    def url(self) -> str:
+        host = self.options.host
+        shown = "localhost" if host in ("0.0.0.0", "::", "") else host
+        return f"http://{shown}:{self.server.get_port()}/"
+
+    @property
+    def running(self) -> bool:
+        """Always: closing a browser tab does not stop the robots (Ctrl-C does)."""
+        return True
+
+    def show(self, positions: Mapping[str, np.ndarray], speaker: int | None = None) -> None:
+        """Pose the robots at their latest commanded positions; label who speaks. At most
+        POSE_HZ times a second: it shares the live process with the generator."""
+        now = time.monotonic()
+        if now - self._last_pose < 1 / POSE_HZ and speaker == self._speaker:
+            return
+        self._last_pose = now
+        for name, q in positions.items():
+            seat = self.seats.get(name)
+            if seat is not None and q is not None and len(q) == len(seat.joint_names):
+                lo = self.offsets[seat.index]
+                self.q[lo:lo + len(q)] = q
+        with self.server.atomic():
+            self.nodes.pose(self.q)
+            if speaker != self._speaker:
+                n = len(self.nodes.robots)
+                self.nodes.set_labels(tuple(None if speaker is None else i == speaker for i in range(n)))
+                self.status.content = ("nobody speaking" if speaker is None
+                                       else f"**{'AB'[speaker]}** speaking")
+                self._speaker = speaker
+        if now - self._last_sample >= 1 / SAMPLE_HZ:
+            self.history.append((now - self._t0, self.q.copy()))
+            self._last_sample = now
+        if now - self._last_curves >= 1 / CURVE_HZ and len(self.history) >= 2:
+            self._draw_curves()
+            self._last_curves = now
+        self.shown += 1
+
+    def _draw_curves(self) -> None:
+        from dyadbot.view.curves import CurvePanel, joint_curves
+
+        seat = self._curve_names.index(self.curve_robot.value)
+        robot = self.nodes.robots[seat]
+        t = np.array([h[0] for h in self.history])
+        q = np.array([h[1] for h in self.history])[:, self.offsets[seat]:self.offsets[seat + 1]]
+        curves = joint_curves(t, q, robot)
+        if seat != self._curve_seat or self._curves is None:
+            if self._curves is not None:
+                self._curves.remove()
+            with self.curve_box:
+                self._curves = CurvePanel(self.server.gui, curves, float(t[-1]))
+            self._curve_seat = seat
+        else:
+            self._curves.curves = curves
+            self._curves.show_time(float(t[-1]))
+
+    def close(self) -> None:
+        self.server.stop()
