@@ -252,3 +252,41 @@ def test_the_marker_sits_at_the_sample_nearest_the_time(tmp_path):
     assert [c.joint for c in curves] == list(robot.joint_names)
     y = marker(curves[0], 1.1)
     assert np.isnan(y).sum() == 4 and y[2] == pytest.approx(0.2)
+
+
+def test_camera_presets_are_the_scenes_own_cameras():
+    import mujoco
+
+    from dyadbot.robot import load_robot
+    from dyadbot.view.cameras import presets
+    from sim.scene import CAMERA, build_scene
+
+    scene = build_scene([load_robot("desk-dxl"), load_robot("desk-sts")])
+    data = mujoco.MjData(scene.model)
+    data.qpos[:] = scene.rest_qpos()
+    mujoco.mj_forward(scene.model, data)
+    got = {p.name: p for p in presets(scene, data, people=True)}
+    assert list(got) == ["Side", "Front A", "Front B", "Top", "All"]
+    cid = mujoco.mj_name2id(scene.model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA)
+    np.testing.assert_allclose(got["Side"].position, data.cam_xpos[cid])
+    assert got["Side"].fov == pytest.approx(np.radians(scene.model.cam_fovy[cid]))
+    assert got["Front A"].hides == 1 and got["Front B"].hides == 0 and got["Side"].hides is None
+    wide = got["Front A"]
+    assert wide.fov_for(3.0) == pytest.approx(wide.fov)  # a wide window: the video's fov
+    assert wide.fov_for(0.5) > wide.fov  # a narrow one: widened, as the video widens it
+    assert "All" not in {p.name for p in presets(scene, data, people=False)}
+
+
+@needs_viser
+def test_live_web_refuses_a_port_in_use_before_anything_moves(tmp_path, capsys):
+    import soundfile as sf
+
+    sf.write(tmp_path / "talk.wav", np.zeros((16000, 2)), 16000)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        code = main(["live", "--input-file", str(tmp_path / "talk.wav"), "--emulate", "--web",
+                     "--web-port", str(port)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and f"port {port}" in err, err
