@@ -120,7 +120,7 @@ def test_the_page_draws_robots_people_sound_and_curves(run_folder, browser):
         browser.wait_for(f"document.querySelector('canvas') !== null && {AUDIO} !== null")
         client = _client(app)
         loaded = time.perf_counter() - t0
-        app.apply_camera(client, next(p for p in app.presets if p.name == "All"))
+        app.choose_camera(client, next(p for p in app.presets if p.name == "All"))
         full = _canvas(browser, _settled(browser))
         assert len(np.unique(full.reshape(-1, 3), axis=0)) > 200, "a blank canvas"
         middle = full.shape[1] / 2

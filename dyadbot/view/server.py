@@ -75,6 +75,7 @@ class Viewer:
         self.failure: BaseException | None = None  # what stopped the loop, if anything
         self._shown = {"robot": True, "person": True}
         self._hidden_seat: int | None = None
+        self._chosen: set[int] = set()  # pages whose camera a preset has set
 
     # --- life cycle ---------------------------------------------------------------------------
     def start(self) -> Viewer:
@@ -148,7 +149,7 @@ class Viewer:
         first = self.presets[-1]
         cam = server.initial_camera
         cam.position, cam.look_at, cam.fov = first.position, first.look_at, first.fov
-        server.on_client_connect(lambda client: self.apply_camera(client, first))
+        server.on_client_connect(lambda client: self._first_camera(client, first))
         self._build_panel()
 
     def _build_panel(self) -> None:
@@ -220,9 +221,16 @@ class Viewer:
             return
         self.choose_camera(event.client, preset)
 
+    def _first_camera(self, client, preset) -> None:
+        """A new page's camera: the first preset, its fov fitted to the page's window —
+        unless a preset was chosen for it already (this runs on viser's thread pool)."""
+        if client.client_id not in self._chosen:
+            self.apply_camera(client, preset)
+
     def choose_camera(self, client, preset) -> None:
         """What a camera button does: that browser's camera to the preset, and the partner
         hidden while a front preset is on."""
+        self._chosen.add(client.client_id)
         self._hidden_seat = preset.hides
         self._show("robot", self._shown["robot"])
         self.apply_camera(client, preset)
