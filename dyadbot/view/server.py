@@ -76,6 +76,8 @@ class Viewer:
         self._shown = {"robot": True, "person": True}
         self._hidden_seat: int | None = None
         self._chosen: set[int] = set()  # pages whose camera a preset has set
+        self._clock_seq = 0
+        self._port = int(options.port)
 
     # --- life cycle ---------------------------------------------------------------------------
     def start(self) -> Viewer:
@@ -90,6 +92,7 @@ class Viewer:
             server.stop()
             raise PortInUse(host, port)
         self.server = server
+        self._port = int(server.get_port())
         try:
             self._build()
         except BaseException:
@@ -101,7 +104,8 @@ class Viewer:
 
     @property
     def port(self) -> int:
-        return int(self.server.get_port())
+        """The port it listens (or listened) on."""
+        return self._port
 
     @property
     def url(self) -> str:
@@ -299,7 +303,7 @@ class Viewer:
 
     def _publish_clock(self, state=None, force: bool = False) -> None:
         state = state or self.timeline.state()
-        self._clock_seq = getattr(self, "_clock_seq", 0) + 1
+        self._clock_seq += 1
         muted = bool(self.mute.value) if self.mute is not None else False
         self.clock.content = clock_html(self._clock_seq, state.t, state.playing, state.speed, muted)
 
