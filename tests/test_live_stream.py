@@ -11,6 +11,7 @@ from bus_fixtures import assert_goals_safe, emulators, goal_ticks, robots, torqu
 from live_helpers import MODEL, SR, conversation, fast_live
 
 from dyadbot.bus.feed import GoalFeed
+from dyadbot.bus.joints import JointMap
 from dyadbot.demo_motion import scripted_exchange
 from dyadbot.generator import load_model
 from dyadbot.live.file_source import FileSource
@@ -121,3 +122,27 @@ def test_a_starved_generator_never_bursts_and_says_so(model, tmp_path):
     lines = [json.loads(x) for x in tel.read_text().splitlines()]
     assert any(r["idle"] for x in lines if x["type"] == "live" for r in x["robots"].values())
     assert lines[-1]["type"] == "summary" and lines[-1]["feeds"]["desk-dxl"]["idle_announced"] >= 1
+
+
+def test_live_gives_rules_their_speaking_term(model):
+    """A rule's speaking term (Reachy Mini's antennas open while their person speaks) works
+    live as it does offline: here desk-dxl's jaw follows only whether A speaks (+0.3 rad)."""
+    import dataclasses
+
+    from dyadbot.robot_rules import LinearRule
+
+    dxl, sts = robots()
+    joints = tuple(dataclasses.replace(j, rule=LinearRule(speaking=0.3)) if j.name == "jaw" else j
+                   for j in dxl.joints)
+    dxl = dataclasses.replace(dxl, joints=joints)
+    rs = [dxl, sts]
+    audio = conversation(4.0, [(0, 0.3, 3.7)])
+    with emulators(rs) as emus:
+        report = run_live(FileSource(samples=audio, sr=SR), model, rs,
+                          {n: e.path for n, e in emus.items()}, options=fast_live())
+        goals = goal_ticks(emus[dxl.name], dxl)
+    assert report.exit_code == 0 and report.ended, (report.fault, report.audio_error)
+    jaw = next(k for k, j in enumerate(dxl.joints) if j.name == "jaw")
+    jm = JointMap.build(dxl)
+    q = np.array([jm.to_radians(dict(zip(jm.ids, g, strict=True)))[jaw] for g in goals])
+    assert q.max() > 0.25, q.max()  # opened while A spoke (it stayed shut without the flags)

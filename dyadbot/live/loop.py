@@ -238,7 +238,9 @@ class _Compute:
             chunks = {}
             for name, person in self.people.items():
                 poses, expr = to_poses(win.features[person], spans)
-                chunks[name] = self.retargeters[name].push(poses, expr, win.start)
+                # the speaking flags feed rules with a speaking term (Reachy Mini's antennas)
+                chunks[name] = self.retargeters[name].push(poses, expr, win.start,
+                                                           win.speaking[person])
             t_c = time.monotonic()
             timing = self.log.window(win.start, win.n_frames, heard, delivered, t_b, t_c)
             for name, c in chunks.items():
