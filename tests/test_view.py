@@ -290,3 +290,18 @@ def test_live_web_refuses_a_port_in_use_before_anything_moves(tmp_path, capsys):
                      "--web-port", str(port)])
     err = capsys.readouterr().err
     assert code == 2 and err.count("\n") == 1 and f"port {port}" in err, err
+
+
+def test_the_live_panel_says_the_latency_split_and_which_robots_are_idle():
+    from dyadbot.view.live import telemetry_markdown
+
+    line = {"latency_ms": {"p50": 186.4, "p95": 237.0},
+            "latency_parts_ms": {"audio": 3.7, "lookahead": 60.2, "model": 37.0, "bus": 73.1},
+            "robots": {"desk-dxl": {"rate_hz": 100.0, "idle": False, "idle_episodes": 0},
+                       "desk-sts": {"rate_hz": 99.6, "idle": True, "idle_episodes": 2}}}
+    text = telemetry_markdown(line)
+    assert "latency p50 **186 ms** (p95 237)" in text
+    assert "audio 4, lookahead 60, model 37, bus 73" in text
+    assert "desk-dxl: moving, 100 Hz" in text and "idle gap" not in text.split("desk-sts")[0]
+    assert "desk-sts: **IDLE**, 100 Hz, 2 idle gap(s)" in text
+    assert telemetry_markdown({"robots": {}}) == "latency: no window sent yet"

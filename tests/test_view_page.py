@@ -244,6 +244,8 @@ def test_live_web_shows_the_commanded_robots_and_who_speaks(browser, tmp_path):
         later = _canvas(browser, _drawn(browser))
         assert _changed(first, later).sum() > 100, "the robots did not move"
         assert browser.evaluate("document.querySelectorAll('.uplot').length") > 0
+        # the latency split and each robot's state, from the loop's telemetry (once a second)
+        browser.wait_for("document.body.innerText.includes('latency p50')", timeout=60, poll=0.2)
         assert proc.poll() is None, "the live run ended early: " + "".join(err)
         assert browser.console_errors() == []
         assert _only_own_requests(browser.requests(), url.rstrip("/")) == []

@@ -391,6 +391,8 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
                     last_parts = len(log.window_parts)
                     line = _telemetry(buses, feeds, compute, recent, now - t_start,
                                       (_cpu_s() - cpu0) / max(now - t_start, 1e-9), report.rss_mb[-1][1])
+                    if web is not None:
+                        web.show_telemetry(line)
                     failed = writer.try_write(line) if writer else None
                     if failed:  # the robots stop softly; the run ends with that fault
                         control.faults.setdefault("telemetry", failed)

@@ -83,6 +83,7 @@ class LiveWebView:
         gui.main_panel.dock_right()
         gui.add_markdown("**live** — " + ", ".join(f"{people[i]}: {r.name}" for i, r in enumerate(robots)))
         self.status = gui.add_markdown("waiting for the first commands")
+        self.telemetry = gui.add_markdown("latency: no window sent yet")
         with gui.add_folder("Camera"):
             cams = gui.add_button_group("view", tuple(p.name for p in self.presets))
 
@@ -104,6 +105,13 @@ class LiveWebView:
         self._curve_names = names
         self._curves = None
         self._curve_seat = -1
+
+    def show_telemetry(self, line: dict) -> None:
+        """The live loop's telemetry line (`dyadbot.live.loop`, once a second): the latency
+        from a sound to its servo command with its parts (p50 of the last second), each
+        robot's control rate, and which robots are idle (compute fell behind, blending to
+        the idle motion) with their idle gaps so far."""
+        self.telemetry.content = telemetry_markdown(line)
 
     @property
     def url(self) -> str:
@@ -164,3 +172,21 @@ class LiveWebView:
 
     def close(self) -> None:
         self.server.stop()
+
+
+def telemetry_markdown(line: dict) -> str:
+    """Markdown of one live telemetry line (see `LiveWebView.show_telemetry`)."""
+    lat = line.get("latency_ms") or {}
+    parts = line.get("latency_parts_ms") or {}
+    head = (f"latency p50 **{lat['p50']:.0f} ms** (p95 {lat['p95']:.0f})" if lat
+            else "latency: no window sent yet")
+    split = ", ".join(f"{k.replace('_', ' ')} {v:.0f}" for k, v in parts.items())
+    rows = []
+    for name, r in (line.get("robots") or {}).items():
+        rate = r.get("rate_hz")
+        state = "**IDLE**" if r.get("idle") else "moving"
+        gaps = r.get("idle_episodes")
+        rows.append(f"{name}: {state}, {rate:.0f} Hz" if rate is not None else f"{name}: {state}")
+        if gaps:
+            rows[-1] += f", {gaps} idle gap(s)"
+    return "  \n".join(filter(None, [head, f"ms: {split}" if split else "", *rows]))
