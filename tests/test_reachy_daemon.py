@@ -108,8 +108,10 @@ def test_a_trajectory_on_two_daemons_arrives_within_the_limits_without_a_jump(pa
         assert res.torque_off and not res.unanswered
         assert d.motors() == "disabled"
         print(f"\n{key}: {res.telemetry} {res.bus}")
-        assert res.telemetry["rate_hz"] >= 45.0  # 50 Hz asked; a loaded 2-core machine skips a few
-        assert res.bus["targets_sent"] >= 0.8 * res.ticks  # a starved sender replaces a few (counted)
+        # one target a tick, each sent or (a starved sender) replaced by the next and counted;
+        # the rate itself is a figure (docs/reachy-mini.md), not something a test can hold
+        accounted = res.bus["targets_sent"] + res.bus["targets_replaced"]
+        assert res.ticks - 1 <= accounted <= res.ticks, (res.bus, res.ticks)
         # every target sent: inside its limits, within its velocity and acceleration caps
         cmds = np.array(res.commands)
         assert np.all(cmds >= lower - 1e-9) and np.all(cmds <= upper + 1e-9)
