@@ -290,3 +290,20 @@ def test_model_folder_checks(tiny_model, tmp_path):
     (bad / "vq_speaker_body_decoder.onnx").write_bytes(b"not a graph")
     with pytest.raises(ModelDirError, match="not a loadable ONNX graph"):
         load_model(bad)
+
+
+def test_voice_normalisation_changes_the_body_only_where_the_model_has_the_reference(
+        model, conversation_wav):
+    """The tiny model's statistics hold the training voices' envelope (decision 22): turning
+    voice normalisation off changes the conditioning and so the motion; a model without the
+    reference (made before it existed) generates exactly what voice=False gives."""
+    import dataclasses
+
+    assert model.stats.voiced_mel is not None
+    conv = load_conversation(conversation_wav)
+    on = generate(model, conv, settings(seed=3))
+    off = generate(model, conv, settings(seed=3, voice=False))
+    assert on.poses.shape == off.poses.shape and not np.allclose(on.poses, off.poses)
+    old = dataclasses.replace(model, stats=dataclasses.replace(model.stats, voiced_mel=None))
+    again = generate(old, conv, settings(seed=3))
+    np.testing.assert_array_equal(again.poses, off.poses)

@@ -27,6 +27,10 @@ class FeatureStats:
     layout: tuple[tuple[str, int, int], ...]
     mean: np.ndarray  # (D,) float64
     std: np.ndarray  # (D,) float64, >= the floor used when fitting
+    # (n_mels,) mean log-mel of the voiced frames: the training voices' envelope, the
+    # reference of voice normalisation (dyadbot.audio.voice); None in statistics fitted
+    # before it existed, or without mel and voicing columns
+    voiced_mel: np.ndarray | None = None
 
     @classmethod
     def fit(cls, features: Sequence[AudioFeatures], names: Sequence[str] = FEATURE_NAMES,
@@ -43,11 +47,15 @@ class FeatureStats:
         total = np.zeros(width)
         total_sq = np.zeros(width)
         count = 0
+        voiced_total, voiced_count = np.zeros(features[0].mel.shape[1]), 0
         for f in features:
             x = f.stack(names).astype(np.float64)
             total += x.sum(axis=0)
             total_sq += (x * x).sum(axis=0)
             count += x.shape[0]
+            v = f.voiced[:, 0] > 0.5
+            voiced_total += f.mel[v].astype(np.float64).sum(axis=0)
+            voiced_count += int(v.sum())
         if count == 0:
             raise AudioError("cannot fit feature statistics: the clips have no frames")
         mean = total / count
@@ -56,7 +64,9 @@ class FeatureStats:
         for name, a, b in layout:
             if name in UNSCALED:
                 mean[a:b], std[a:b] = 0.0, 1.0
-        return cls(tuple(names), layout, mean, std)
+        has = {n for n, _, _ in layout} >= {"mel", "voiced"} and voiced_count > 0
+        return cls(tuple(names), layout, mean, std,
+                   voiced_total / voiced_count if has else None)
 
     def apply(self, features: AudioFeatures | np.ndarray) -> np.ndarray:
         """Normalised (T, D) float32; takes AudioFeatures or an already stacked matrix."""
@@ -71,9 +81,12 @@ class FeatureStats:
 
     def to_dict(self) -> dict:
         """JSON-ready dict, e.g. for a model's manifest.json."""
-        return {"format": FORMAT, "names": list(self.names),
-                "layout": [[n, a, b] for n, a, b in self.layout],
-                "mean": [float(v) for v in self.mean], "std": [float(v) for v in self.std]}
+        d = {"format": FORMAT, "names": list(self.names),
+             "layout": [[n, a, b] for n, a, b in self.layout],
+             "mean": [float(v) for v in self.mean], "std": [float(v) for v in self.std]}
+        if self.voiced_mel is not None:
+            d["voiced_mel"] = [float(v) for v in self.voiced_mel]
+        return d
 
     @classmethod
     def from_dict(cls, data: dict, where: str = "feature stats") -> FeatureStats:
@@ -91,10 +104,16 @@ class FeatureStats:
                 raise ValueError("names, layout, mean and std do not agree")
             if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(std)) and np.all(std > 0)):
                 raise ValueError("mean/std must be finite and std > 0")
+            voiced_mel = data.get("voiced_mel")
+            if voiced_mel is not None:
+                voiced_mel = np.asarray(voiced_mel, dtype=np.float64)
+                bands = dict((n, b - a) for n, a, b in layout).get("mel")
+                if voiced_mel.shape != (bands,) or not np.all(np.isfinite(voiced_mel)):
+                    raise ValueError(f"voiced_mel must be {bands} finite numbers, one per mel band")
         except (AttributeError, KeyError, TypeError, ValueError) as err:
             raise AudioError(f"{where}: not valid feature statistics ({err}); "
                              "refit them with FeatureStats.fit") from None
-        return cls(names, layout, mean, std)
+        return cls(names, layout, mean, std, voiced_mel)
 
     def save(self, path: str | os.PathLike) -> None:
         """Write as JSON (atomically)."""

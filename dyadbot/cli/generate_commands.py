@@ -44,7 +44,8 @@ def _settings(args, model):
     sampling = SamplingSettings(float(args.temperature), int(args.top_k), int(args.seed))
     style = style_vector(model, args.style_from) if args.style_from else None
     return GenerationSettings(sampling=sampling, style=style,
-                              variance=not getattr(args, "no_variance", False))
+                              variance=not getattr(args, "no_variance", False),
+                              voice=not getattr(args, "keep_voice", False))
 
 
 def _conversation(args):
@@ -255,6 +256,9 @@ def _generation_args(p) -> None:
     p.add_argument("--no-variance", action="store_true",
                    help="the decoders' own output, without the model's calibrated variance gains "
                         "(see `dyadbot variance`)")
+    p.add_argument("--keep-voice", action="store_true",
+                   help="let the model hear each voice as recorded, without moving its spectral "
+                        "envelope onto the training voices' (docs/generator.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from dyadbot.audio.voice import VoiceNormaliser
 from dyadbot.blas_threads import capped
 from dyadbot.generator.buffers import FrameBuffer
 from dyadbot.generator.chain import ChainSampler
@@ -59,6 +60,9 @@ class GenerationSettings:
     # scale body and hand motion by the model's calibrated variance gains, if it has them
     # (generator.variance; `dyadbot variance`); False: the decoders' own output
     variance: bool = True
+    # move each talker's long-term spectral envelope onto the training voices' before the
+    # transformer hears it, if the model has the reference (dyadbot.audio.voice, decision 22)
+    voice: bool = True
 
 
 @dataclass(frozen=True)
@@ -122,7 +126,12 @@ class Engine:
         self.spans = part_spans(dims)
         self.width = self.spans["face"][1]
         self.variance = model.variance if self.s.variance else None
-        self.feats = [FrameBuffer((width,)) for _ in range(2)]
+        self.feats = [FrameBuffer((width,)) for _ in range(2)]  # as pushed: the face reads them
+        self.voice = ([VoiceNormaliser(model.stats) for _ in range(2)]
+                      if self.s.voice and model.stats.voiced_mel is not None else None)
+        # what the transformer reads: voice-normalised when the model can, else the same rows
+        self.cond_feats = ([FrameBuffer((width,)) for _ in range(2)] if self.voice
+                           else self.feats)
         self.flags = FrameBuffer((2,), bool)
         self.final = [FrameBuffer((self.width,)) for _ in range(2)]
         sigma = self.SMOOTH_SIGMA if self.s.smooth_sigma is None else float(self.s.smooth_sigma)
@@ -158,8 +167,7 @@ class Engine:
 
     def _push(self, features: np.ndarray | None, flags: np.ndarray | None) -> list[MotionWindow]:
         if features is not None and features.shape[1]:
-            for p in range(2):
-                self.feats[p].append(features[p])
+            self._append_features(features)
         if flags is not None and flags.shape[1]:
             self.flags.append(np.asarray(flags, bool).T)
         return self._advance()
@@ -185,11 +193,23 @@ class Engine:
         self.n_frames = n
         pad = (-n) % self.w
         if pad:
-            for p in range(2):
-                self.feats[p].append(np.repeat(self.feats[p].get(n - 1, n), pad, axis=0))
+            self._append_features(np.stack([np.repeat(self.feats[p].get(n - 1, n), pad, axis=0)
+                                            for p in range(2)]))
             self.flags.append(np.repeat(self.flags.get(n - 1, n), pad, axis=0))
         self.finished = True
         return self._advance()
+
+    def _append_features(self, features: np.ndarray) -> None:
+        for p in range(2):
+            self.feats[p].append(features[p])
+            if self.voice:
+                self.cond_feats[p].append(features[p] + self.voice[p].push(features[p]))
+
+    def _drop_features_before(self, frame: int) -> None:
+        for p in range(2):
+            self.feats[p].drop_before(frame)
+            if self.voice:
+                self.cond_feats[p].drop_before(frame)
 
     @property
     def n_steps(self) -> int | None:
@@ -231,7 +251,7 @@ class Engine:
         ctx = max(-(-c.audio_context_frames // w), c.style_context_steps)
         f_lo = max(0, (t_a - ctx) * w)
         f_hi = have if self.finished else t_b * w + c.lookahead_frames
-        x = np.stack([self.feats[p].get(f_lo, f_hi) for p in range(2)])
+        x = np.stack([self.cond_feats[p].get(f_lo, f_hi) for p in range(2)])
         x = np.pad(x, ((0, 0), (0, (-x.shape[1]) % w), (0, 0)))
         if self.fixed_style is None:
             style = self.m.run(self.m.manifest.transformer["graphs"]["style"],
@@ -406,8 +426,8 @@ class Engine:
         ctx = max(-(-c.audio_context_frames // w), c.style_context_steps) + 1
         done = min(self.final[p].end for p in range(2))
         keep_feats = min(self.cond_next * w - ctx * w, done - self.m.face_reach - w)
+        self._drop_features_before(keep_feats)
         for p in range(2):
-            self.feats[p].drop_before(keep_feats)
             self.final[p].drop_before(min(self.emitted, (self.step_next - self.hist_decode) * w) - 1)
         self.flags.drop_before(self.emitted - 1)
         for t in [t for t in self.cond if t < self.step_next - c.block_steps - 1]:

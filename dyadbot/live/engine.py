@@ -125,8 +125,8 @@ class LiveEngine(Engine):
         ctx = max(-(-c.audio_context_frames // w), c.style_context_steps) + 1
         done = min(self.final[p].end for p in range(2))
         keep_feats = min(self.cond_next * w - ctx * w, done - self.m.face_reach - w)
+        self._drop_features_before(keep_feats)
         for p in range(2):
-            self.feats[p].drop_before(keep_feats)
             self.final[p].drop_before(min(self.emitted, (self.step_next - self.hist_decode) * w) - 1)
         self.flags.drop_before(min(self.emitted, self.flag_steps * w) - 1)
         for t in [t for t in self.cond if t < self.step_next - c.block_steps - 1]:

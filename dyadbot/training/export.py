@@ -311,6 +311,11 @@ def _check_transformer_codes(tf: ck.Checkpoint, streams: dict) -> None:
                              "runs it was trained with")
 
 
+def _without_voice(stats: dict | None) -> dict | None:
+    """Feature statistics less the voice reference, which older checkpoints do not have."""
+    return None if stats is None else {k: v for k, v in stats.items() if k != "voiced_mel"}
+
+
 def build_manifest(loaded: Sequence[ck.Checkpoint], parts: Sequence[ExportPart]) -> Manifest:
     """Merge the parts into one manifest, checking that the checkpoints belong together."""
     def same(key: str, values: list, what: str):
@@ -329,7 +334,11 @@ def build_manifest(loaded: Sequence[ck.Checkpoint], parts: Sequence[ExportPart])
     fps = same("fps", [c.get("fps") for c in cfgs], "fps")
     window = same("window", [c.get("vq", {}).get("window") for c in cfgs], "the VQ window")
     n_expr = same("n_expr", [c.get("n_expr") for c in cfgs], "n_expr")
-    stats = same("stats", [p.meta.get("feature_stats") for p in parts], "feature normalisation")
+    given = [p.meta.get("feature_stats") for p in parts]
+    stats = same("stats", [_without_voice(s) for s in given], "feature normalisation")
+    voice = next((s["voiced_mel"] for s in given if s and s.get("voiced_mel")), None)
+    if stats is not None and voice is not None:  # checkpoints from before it existed lack it
+        stats = {**stats, "voiced_mel": voice}
     fcfg = same("fcfg", [p.meta.get("feature_config") for p in parts], "the feature config")
     m = Manifest(float(fps or 30.0), int(window or 4), int(n_expr or 10),
                  {"order": list(TOKEN_ORDER), "tokens_per_step": len(TOKEN_ORDER),
