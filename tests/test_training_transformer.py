@@ -133,7 +133,7 @@ def test_split_has_two_stages_and_every_stream_one_target():
     assert [lay.name for lay in layouts_for("split")] == ["split-speaker", "split-listener"]
 
 
-@pytest.mark.parametrize("lookahead", [0, 2, 5])
+@pytest.mark.parametrize("lookahead", [-4, -2, 0, 2, 5])
 def test_audio_lookahead_is_bounded(lookahead):
     cond = ConditionConfig(**{**COND.__dict__, "lookahead_frames": lookahead})
     cfg = ChainConfig(n_layers=1, n_heads=2, d_model=16, block_steps=8,
@@ -151,7 +151,7 @@ def test_audio_lookahead_is_bounded(lookahead):
             for s in range(N_STREAMS):
                 assert torch.equal(new[s][:, : t + 1], base[s][:, : t + 1]), (t, s)
         last_seen = first_unseen - 1
-        if last_seen < feats.shape[1]:
+        if 0 <= last_seen < feats.shape[1]:
             edge = feats.clone()
             edge[:, last_seen] += 3.0
             new = logits_of(model, codes, edge, spk, lis)

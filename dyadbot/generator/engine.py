@@ -252,7 +252,10 @@ class Engine:
         f_lo = max(0, (t_a - ctx) * w)
         f_hi = have if self.finished else t_b * w + c.lookahead_frames
         x = np.stack([self.cond_feats[p].get(f_lo, f_hi) for p in range(2)])
-        x = np.pad(x, ((0, 0), (0, (-x.shape[1]) % w), (0, 0)))
+        # whole steps up to t_b; frames a negative look-ahead has not heard yet are zeros,
+        # which no output up to t_b reads
+        x = np.pad(x, ((0, 0), (0, max(t_b * w - f_lo, x.shape[1] + (-x.shape[1]) % w)
+                                   - x.shape[1]), (0, 0)))
         if self.fixed_style is None:
             style = self.m.run(self.m.manifest.transformer["graphs"]["style"],
                                {"mel": np.ascontiguousarray(x[:, :, self.m.mel_columns])})[0]
@@ -402,6 +405,8 @@ class Engine:
         lo = max(0, fa - self.m.face_reach)
         hi = min(fb + self._features_ahead(), self.feats[p].end)
         x = self.feats[p].get(lo, hi)[:, self.m.face_columns]
+        if hi < fb:  # live with a negative look-ahead: the step's last frames are not heard
+            x = np.concatenate([x, np.repeat(x[-1:], fb - hi, axis=0)])
         y = self.m.run(self.m.face_graph, {"features": np.ascontiguousarray(x[None]),
                                            "identity": np.zeros(1, np.int64)})[0][0]
         return y[fa - lo:fb - lo]

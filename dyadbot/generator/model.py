@@ -226,7 +226,8 @@ def _chain_spec(t: dict) -> ChainSpec:
     cfg, cond, cache = t["config"], t["config"]["condition"], t["cache"]
     kernel = int(cond.get("style_kernel", 5))
     window = int(t["window_frames"])
-    style_ctx = int(t["style_window_steps"]) - 1 + -(-(kernel - 1) // window) + 1
+    delay = max(0, -int(t["lookahead_frames"]))  # a negative look-ahead reaches further back
+    style_ctx = int(t["style_window_steps"]) - 1 + -(-(kernel - 1 + delay) // window) + 1
     return ChainSpec(
         tuple(int(t["offsets"][s]) for s in TOKEN_ORDER),
         tuple(int(t["codebook_sizes"][s]) for s in TOKEN_ORDER),

@@ -130,7 +130,9 @@ class TransformerConfig:
     dropout: float = 0.1
     features: tuple[str, ...] = ("mel", "energy", "log_f0", "voiced", "onset", "text", "text_mask")
     audio_hidden: int = 128
-    audio_lookahead: int = 4  # frames of future audio the causal audio encoder may see
+    # frames of future audio the causal audio encoder may see; negative (down to -vq.window):
+    # each step is answered before its last frames are heard (a live model, docs/live.md)
+    audio_lookahead: int = 4
     style_window: int = 90  # frames of mel the style encoder reads (3 s)
     style_dim: int = 64
     id_dim: int = 32
@@ -145,7 +147,7 @@ class TransformerConfig:
         _require(self.d_model % self.n_heads == 0,
                  f"transformer.d_model ({self.d_model}) must be divisible by n_heads ({self.n_heads})")
         _require(0 <= self.dropout < 1, "transformer.dropout must be in [0, 1)")
-        _require(self.audio_lookahead >= 0, "transformer.audio_lookahead must be >= 0")
+        _require(self.audio_lookahead >= -16, "transformer.audio_lookahead must be >= -16")
         _features(self.features, "transformer.features")
         self.optim.check("transformer.optim")
 
@@ -179,6 +181,10 @@ class TrainConfig:
         self.vq.check()
         self.face.check()
         self.transformer.check()
+        _require(self.transformer.audio_lookahead >= -self.vq.window,
+                 f"transformer.audio_lookahead ({self.transformer.audio_lookahead}) must be >= "
+                 f"-vq.window ({-self.vq.window}): a step can be answered at most one step "
+                 "before its audio ends")
 
     def to_dict(self) -> dict:
         """Plain JSON-ready nested dict."""

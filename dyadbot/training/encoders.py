@@ -2,7 +2,8 @@
 
 Both encoders read 30 fps frames and emit one vector per token step (`window` frames). They
 are causal with a fixed look-ahead: the output for step t depends only on frames
-< window·(t+1) + lookahead_frames. The audio encoder is a stack of dilated causal
+< window·(t+1) + lookahead_frames (a negative look-ahead, down to −window, answers a step
+before all of its audio is heard). The audio encoder is a stack of dilated causal
 convolutions (finite receptive field, `ConditionConfig.audio_receptive_field` frames); the
 style encoder averages a convolution of the mel spectrum over a sliding window of
 `style_window_steps` steps, so a style sequence (or its mean) can be taken from another
@@ -43,15 +44,18 @@ class ConditionConfig:
         if min(self.feature_dim, self.n_mels, self.window, self.audio_width,
                self.style_dim, self.style_window_steps, self.audio_kernel) < 1:
             raise InputError("condition config: sizes and window must be ≥ 1")
-        if self.lookahead_frames < 0 or self.n_identities < 0:
-            raise InputError("condition config: lookahead_frames and n_identities must be ≥ 0")
+        if self.lookahead_frames < -self.window or self.n_identities < 0:
+            raise InputError("condition config: lookahead_frames must be ≥ -window (a step "
+                             "answered before its own audio is heard, at most) and "
+                             "n_identities ≥ 0")
         if self.n_mels > self.feature_dim:
             raise InputError("condition config: n_mels exceeds feature_dim")
 
     @property
     def audio_receptive_field(self) -> int:
-        """Frames of past (including the current frame) one audio output sees."""
-        return 1 + (self.audio_kernel - 1) * sum(self.audio_dilations)
+        """Frames of past (including the current frame) one audio output sees; a negative
+        look-ahead (a delay) reaches that much further back."""
+        return 1 + (self.audio_kernel - 1) * sum(self.audio_dilations) + max(0, -self.lookahead_frames)
 
 
 class _CausalConv(nn.Module):
@@ -69,8 +73,15 @@ class _CausalConv(nn.Module):
 
 
 def _lookahead(x: torch.Tensor, frames: int) -> torch.Tensor:
-    """Shift (B, T, C) so frame f holds frame f+frames (zeros past the end)."""
-    return F.pad(x, (0, 0, 0, frames))[:, frames:] if frames else x
+    """Shift (B, T, C) so frame f holds frame f+frames (zeros past either end).
+
+    Negative `frames` delay the input: each step is then answered from audio that ends
+    before the step does (a live model that moves with the voice, not after it)."""
+    if frames > 0:
+        return F.pad(x, (0, 0, 0, frames))[:, frames:]
+    if frames < 0:
+        return F.pad(x, (0, 0, -frames, 0))[:, :x.shape[1]]
+    return x
 
 
 def _to_steps(x: torch.Tensor, window: int) -> torch.Tensor:

@@ -1,0 +1,91 @@
+"""A model whose steps are answered before their audio ends (negative look-ahead, for live
+use): generation offline, streamed and live, and the latency it saves. The model is the
+tiny fixture's tokenizers and face regressor with a transformer trained for a few steps at
+audio_lookahead = -2."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import soundfile as sf
+from live_helpers import SR, conversation
+
+from dyadbot.generator import (
+    Engine,
+    GenerationSettings,
+    SamplingSettings,
+    load_conversation,
+    load_model,
+)
+from dyadbot.generator.features import normalise, person_features, speaking_flags
+from dyadbot.live.generator import LiveGenerator
+
+
+@pytest.fixture(scope="module")
+def models(tiny_model, tmp_path_factory):
+    torch = pytest.importorskip("torch")
+    from dyadbot.training.config import load_config
+    from dyadbot.training.export import export_model_dir
+    from dyadbot.training.loop import LoopSettings
+    from dyadbot.training.parts import TOKEN_ORDER
+    from dyadbot.training.toy import toy_clips
+    from dyadbot.training.train_transformer import run
+
+    torch.set_num_threads(1)
+    root = tmp_path_factory.mktemp("early")
+    cfg = load_config("tiny", ["transformer.optim.steps=10", "transformer.block_size=40",
+                               "transformer.audio_lookahead=-2", "log_every=10",
+                               "val_every=30", "ckpt_every=30"])
+    runs = [tiny_model / s for s in TOKEN_ORDER]
+    run(cfg, toy_clips(3, 6.0, seed=5, audio=True), root / "transformer",
+        LoopSettings.of(cfg, progress=False), vq_paths={s: tiny_model / s for s in TOKEN_ORDER})
+    export_model_dir([*runs, tiny_model / "face", root / "transformer"], root / "model")
+    return load_model(tiny_model / "model"), load_model(root / "model")
+
+
+def test_a_lookahead_below_minus_one_step_is_refused():
+    from dyadbot.training.config import ConfigError, load_config
+
+    with pytest.raises(ConfigError, match="at most one step before"):
+        load_config("tiny", ["transformer.audio_lookahead=-5"])
+
+
+def test_streamed_equals_offline(models, tmp_path):
+    _, early = models
+    assert early.chain.lookahead_frames == -2
+    sf.write(tmp_path / "two.wav", conversation(4.0, [(0, 0.2, 1.8), (1, 2.1, 3.8)]).T, SR)
+    conv = load_conversation(tmp_path / "two.wav")
+    feats = person_features(conv, early)
+    flags, x = speaking_flags(conv, feats), normalise(early, feats)
+    st = GenerationSettings(SamplingSettings(seed=2))
+    e = Engine(early, st)
+    whole = np.concatenate([w.features for w in e.push(x, flags) + e.finish()], axis=1)
+    e, out, rng, i = Engine(early, st), [], np.random.default_rng(3), 0
+    while i < x.shape[1]:
+        j = min(x.shape[1], i + int(rng.integers(1, 19)))
+        out += e.push(x[:, i:j], flags[:, i:j])
+        i = j
+    got = np.concatenate([w.features for w in out + e.finish()], axis=1)
+    assert got.shape == whole.shape and np.abs(got - whole).max() < 1e-5
+
+
+def test_live_answers_two_frames_sooner_and_gives_every_frame(models):
+    late, early = models
+    audio = conversation(3.0, [(0, 0.2, 2.8)])
+    budgets = []
+    for model in (late, early):
+        g = LiveGenerator(model, GenerationSettings(SamplingSettings(seed=0)), sr=SR)
+        wins = []
+        for k in range(0, audio.shape[1], 160):
+            wins += g.push(audio[:, k:k + 160])[0]
+        wins += g.finish()
+        frames = np.concatenate([w.features for w in wins], axis=1)
+        # every frame of the 3 s; an early model has also answered the frames its last step
+        # spans past the end of the audio (made before the audio was known to end)
+        early_by = max(0, -model.chain.lookahead_frames)
+        assert 90 <= frames.shape[1] <= 90 + early_by and np.all(np.isfinite(frames))
+        budgets.append((g.budget.playout_s, g.needed(3)))
+    (late_s, late_n), (early_s, early_n) = budgets
+    shift = late.chain.lookahead_frames - early.chain.lookahead_frames  # 4 - (-2) frames
+    assert early_s == pytest.approx(late_s - shift / 30)
+    assert late_n - early_n == pytest.approx(shift * SR / 30, abs=1)
