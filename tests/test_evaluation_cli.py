@@ -170,3 +170,49 @@ def test_evaluate_on_the_real_beat2_recording(capsys, tmp_path, beat2_npz, tiny_
     assert full["fgd"] > 0 and full["fd_pose"] > 0 and 0 <= full["bc"] <= 1
     assert gt["var_time"] > 0.05  # a real lecturer moves
     assert rows["full"]["listener"]["fgd"] is None
+
+
+def test_clip_markers_speaker_only_and_faceless_clips_score_only_what_they_hold(
+        capsys, tmp_path, corpus, tiny_model):  # noqa: F811
+    """A folder made by `dyadbot data` may mix two-person clips with speaker-only ones (BEAT2,
+    clip.json roles ["speaker"]) and with clips whose face is not real (Seamless, streams
+    face false). The speaker-only clip has no listener; the faceless clip's face is left out
+    of every face column but its body counts."""
+    from data_fixtures import write_beat2
+
+    from dyadbot.data import ConvertSpec, convert_beat2
+
+    mixed = tmp_path / "mixed"
+    shutil.copytree(corpus, mixed)
+    first = sorted(p for p in corpus.iterdir() if p.is_dir())[0]
+    shutil.copytree(first, mixed / "faceless")
+    (mixed / "faceless" / "clip.json").write_text(json.dumps(
+        {"roles": ["dyad"], "streams": {"body": True, "hands": True, "face": False}}))
+    write_beat2(tmp_path / "beat2", "2_scott_1_1_1", 150,
+                [("so", 0.5, 0.9), ("today", 1.0, 1.6), ("we", 3.0, 3.5)])
+    convert_beat2(ConvertSpec((tmp_path / "beat2",), tmp_path / "conv", min_seconds=2.0))
+    [speaker_only] = [p.parent for p in (tmp_path / "conv").glob("*/motion.npz")]
+    shutil.copytree(speaker_only, mixed / "speaker_only")
+
+    def scores(data):
+        js = tmp_path / f"{data.name}.json"
+        code, _, err = run(capsys, "evaluate", "--model", tiny_model / "model", "--data", data,
+                           "--edit-clips", 0, "--json", js, "--quiet")
+        assert code == 0, err
+        res = json.loads(js.read_text())
+        return res, {r["label"]: r for r in res["rows"]}["full"]
+
+    plain_res, plain = scores(corpus)
+    res, full = scores(mixed)
+    assert res["clips"] == plain_res["clips"] + 2
+    # the listener's face: the same clips' faces either way (faceless and speaker-only add none)
+    assert full["listener"]["face_l2"] == pytest.approx(plain["listener"]["face_l2"], rel=1e-12)
+    assert full["listener"]["ccc_face"] == pytest.approx(plain["listener"]["ccc_face"], rel=1e-12)
+    # ... while the faceless clip's body and the speaker-only clip's speaker count
+    assert full["listener"]["fd_pose"] != pytest.approx(plain["listener"]["fd_pose"], rel=1e-9)
+    assert full["speaker"]["face_l2"] != pytest.approx(plain["speaker"]["face_l2"], rel=1e-9)
+
+    (mixed / "faceless" / "clip.json").write_text('{"roles": ["speaker"]}')  # two people
+    code, _, err = run(capsys, "evaluate", "--model", tiny_model / "model", "--data", mixed,
+                       "--edit-clips", 0, "--quiet")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "faceless" in err and "person" in err

@@ -8,6 +8,7 @@ L2/LVD, CCC, TLCC, rules) frame by frame against the ground truth of the same cl
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,6 +56,7 @@ class HeldOut:
     clip: CorpusClip
     masks: dict[str, np.ndarray]  # role → (2, T), from the ground-truth flags
     onsets: tuple[np.ndarray, ...]  # each person's audio onsets inside their turns (s)
+    face: bool = True  # False: the clip's face is not real data (clip.json), left out of scores
 
     @property
     def motion(self) -> DyadMotion:
@@ -81,7 +83,8 @@ def align(motion: DyadMotion, n_frames: int) -> DyadMotion:
 
 
 class Evaluator:
-    def __init__(self, clips: list[CorpusClip], extractor: FgdExtractor):
+    def __init__(self, clips: list[CorpusClip], extractor: FgdExtractor,
+                 faceless: Collection[str] = ()):
         self.extractor = extractor
         self.held = []
         for c in clips:
@@ -92,7 +95,7 @@ class Evaluator:
                 t = beat.audio_onsets(c.audio[p], c.sr)
                 f = np.clip(np.round(t * fps).astype(int), 0, c.motion.n_frames - 1)
                 onsets.append(t[masks["speaker"][p][f]])
-            self.held.append(HeldOut(c, masks, tuple(onsets)))
+            self.held.append(HeldOut(c, masks, tuple(onsets), c.name not in faceless))
         gt = [Sample(h.motion, h.motion.speaking) for h in self.held]
         self.ref = self.sets(gt)
         self.halves = (self.sets(gt, half=0), self.sets(gt, half=1))
@@ -173,11 +176,12 @@ class Evaluator:
                     tv[r].add(g, set_masks[r][p])
                     k = h.masks[r][p]
                     if not reference:
+                        body[r][0].append(g[k, :BODY_6D_DIM])
+                        body[r][1].append(g_gt[k, :BODY_6D_DIM])
+                    if not reference and h.face:
                         e2, ev = face_errors(fv, fg, k)
                         l2[r].append(e2)
                         lvd[r].append(ev)
-                        body[r][0].append(g[k, :BODY_6D_DIM])
-                        body[r][1].append(g_gt[k, :BODY_6D_DIM])
                         face[r][0].append(fv[k])
                         face[r][1].append(fg[k])
                 speed = arm_speed(m.poses[p], fps)

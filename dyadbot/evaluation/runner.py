@@ -11,7 +11,10 @@ corpus's happy turns and of its sad turns (`style_vector` of those turns' audio)
 `data` may also be a BEAT2 folder (`<stem>.npz` + `<stem>.wav`, read by
 `dyadbot.corpus.iter_beat2`): one real speaker per clip, no listener. The mono recording is
 generated as "A talks, B listens" and A's motion is scored against the recording's motion
-(the speaker table only).
+(the speaker table only). Clip folders made by `dyadbot data` carry a clip.json
+(`dyadbot.training.marker`): a speaker-only clip (BEAT2 converted) is scored as BEAT2 is, a
+clip without real face data (Seamless Interaction) adds nothing to the face columns, and a
+folder may mix them with two-person clips.
 """
 
 from __future__ import annotations
@@ -44,6 +47,7 @@ from dyadbot.evaluation.results import (
 from dyadbot.evaluation.roles import ROLES
 from dyadbot.evaluation.rules import emotion_frames
 from dyadbot.motion import DyadMotion
+from dyadbot.training.marker import MARKER_FILE, PLAIN, ClipMarker, ClipMarkerError, read_marker
 
 MIN_CLIP_S = 2.0  # a shorter clip has no 32-frame window of a role to speak of
 HIGH, LOW = "happy", "sad"  # the corpus's high- and low-arousal emotions
@@ -88,9 +92,24 @@ def is_beat2_folder(folder: Path) -> bool:
 
 def clip_audio(clip: CorpusClip) -> Path:
     """The recording a clip's motion goes with."""
-    if clip.roles == ("speaker",):  # BEAT2: <stem>.wav beside <stem>.npz
+    own = clip.folder / "audio.wav"
+    if clip.roles == ("speaker",) and not own.is_file():  # BEAT2: <stem>.wav beside <stem>.npz
         return clip.folder / f"{clip.name}.wav"
-    return clip.folder / "audio.wav"
+    return own
+
+
+def clip_marker(clip: CorpusClip) -> ClipMarker:
+    """The clip's clip.json as a ClipMarker (`PLAIN` without one); a bad one is one line."""
+    try:
+        return read_marker(clip.folder, clip.motion.n_people)
+    except ClipMarkerError as e:
+        raise InputError(f"{clip.folder}: {e}") from None
+
+
+def faceless_clips(clips: list[CorpusClip]) -> frozenset[str]:
+    """Names of the clips whose clip.json says their face is not real data."""
+    return frozenset(c.name for c in clips if (c.folder / MARKER_FILE).is_file()
+                     and "face" not in clip_marker(c).parts)
 
 
 def load_heldout(folder: Path, max_clips: int | None = None) -> list[CorpusClip]:
@@ -106,10 +125,14 @@ def load_heldout(folder: Path, max_clips: int | None = None) -> list[CorpusClip]
         why = f" ({report.reasons[0]})" if report.reasons else ""
         raise InputError(f"--data {folder}: no usable clip folder (motion.npz + audio.wav + "
                          f"words.json){why}; give a folder made by `dyadbot corpus synth`")
-    for c in clips:
-        if c.motion.n_people != 2 and not beat2:
+    for i, c in enumerate(clips):
+        marker = PLAIN if beat2 else clip_marker(c)
+        if marker.speaker_only:
+            clips[i] = c = dataclasses.replace(c, roles=("speaker",))
+        elif c.motion.n_people != 2 and not beat2:
             raise InputError(f"{c.folder}: motion has {c.motion.n_people} person; evaluation "
-                             "needs two-person clips (speaker and listener)")
+                             "needs two-person clips (speaker and listener), or a clip.json "
+                             "that marks the clip speaker-only (`dyadbot data beat2`)")
         if c.duration < MIN_CLIP_S:
             raise InputError(f"{c.folder}: clip is {c.duration:.2f} s long; evaluation needs "
                              f"clips of at least {MIN_CLIP_S:g} s")
@@ -253,7 +276,7 @@ def evaluate(settings: EvalSettings, note: Callable[[str], None] | None = None) 
     clips = load_heldout(settings.data, settings.max_clips)
     train = B.TrainMotion.load(settings.train_data) if settings.train_data else None
     entries = open_models(settings.models)
-    ev = Evaluator(clips, extractor)
+    ev = Evaluator(clips, extractor, faceless_clips(clips))
     seeds = list(range(settings.seed, settings.seed + settings.seeds))
     rows: list[RowResult] = []
     notes: list[str] = []
