@@ -32,7 +32,7 @@ import numpy as np
 from dyadbot.bus.budget import tick_bytes, wire_limit_hz
 from dyadbot.bus.play import PlayOptions, play_trajectory
 from dyadbot.bus.streamer import StreamSettings
-from dyadbot.bus.vendor import vendor_for
+from dyadbot.bus.vendors.registry import vendor_for
 from dyadbot.robot import load_robot
 from dyadbot.trajectory import RobotTrack, Trajectory
 

@@ -28,11 +28,10 @@ from dyadbot.robot_mjcf import check_mjcf, resolve_mjcf
 from dyadbot.robot_names import is_robot_name, looks_like_path, name_problem
 from dyadbot.robot_package import check_extra, is_package_path, resolve_package_file
 from dyadbot.robot_rules import KinematicsRule, RetargetRule, parse_rule
-from dyadbot.robot_servo import check_servo
+from dyadbot.robot_servo import bus_protocols, check_servo
 from dyadbot.robot_table import Table as _Table
 
 SHIPPED_DIR = Path(__file__).parent / "robots"
-PROTOCOLS = ("dynamixel2", "feetech_sts")
 MAX_TOML_BYTES = 2**20
 
 
@@ -237,8 +236,9 @@ def _parse(data: dict, path: Path) -> RobotDescription:
 
     b = _Table(top.get("bus", dict), "[bus]")
     protocol = b.get("protocol", str)
-    if protocol not in PROTOCOLS:
-        raise RobotDescriptionError(f"[bus]: protocol {protocol!r} unknown; use one of {', '.join(PROTOCOLS)}")
+    known = bus_protocols()
+    if protocol not in known:
+        raise RobotDescriptionError(f"[bus]: protocol {protocol!r} unknown; use one of {', '.join(known)}")
     bus = BusSpec(protocol, b.positive("baudrate", int), timeout_ms=b.positive("timeout_ms", float, 4.0),
                   retries=b.get("retries", int, 1), return_delay_us=b.get("return_delay_us", int, 0))
     b.done()

@@ -1,9 +1,9 @@
 """Check a robot.toml against what its servo family can do.
 
-The figures come from the bus control tables (`dyadbot.bus.dynamixel.TABLE`,
-`dyadbot.bus.feetech.TABLE`, imported only to read them): the encoder range, the resolution,
-the baud rates, the velocity and acceleration register units and ranges, and the data-sheet
-no-load speed per model number. A robot.toml that asks for more than the servo can do is
+The figures come from the bus's vendor registry (`dyadbot.bus.vendors.registry`, imported
+only to read it): which protocols exist and, per protocol, the control table's encoder
+range, resolution, baud rates, velocity and acceleration register units and ranges, and the
+data-sheet no-load speed per model number. A robot.toml that asks for more than the servo can do is
 refused when the robot loads, naming the field (rules: docs/robot-description.md).
 """
 
@@ -14,13 +14,18 @@ from dyadbot.errors import RobotDescriptionError
 NO_LOAD_TOLERANCE = 1.02  # data sheets round their speeds; allow 2 % above the table's figure
 
 
+def bus_protocols() -> tuple[str, ...]:
+    """The `[bus] protocol` names the shipped servo vendors speak."""
+    from dyadbot.bus.vendors.registry import protocols
+
+    return protocols()
+
+
 def servo_table(protocol: str):
-    """The `ControlTable` of a bus protocol (import-only use of the bus package)."""
-    if protocol == "dynamixel2":
-        from dyadbot.bus.dynamixel import TABLE
-    else:
-        from dyadbot.bus.feetech import TABLE
-    return TABLE
+    """The `ControlTable` of a bus protocol (an unknown one: UnknownProtocolError)."""
+    from dyadbot.bus.vendors.registry import vendor_for
+
+    return vendor_for(protocol).table
 
 
 def check_servo(robot) -> None:

@@ -11,12 +11,13 @@ import pytest
 import scservo_sdk
 from bus_fixtures import robots
 
-from dyadbot.bus import frames_dynamixel, frames_feetech
 from dyadbot.bus.budget import tick_bytes, wire_limit_hz
-from dyadbot.bus.control_table import SIGN_MAGNITUDE, TWOS_COMPLEMENT, Register
 from dyadbot.bus.driver import ServoBus
 from dyadbot.bus.emulator import BusEmulator
-from dyadbot.bus.vendor import vendor_for
+from dyadbot.bus.vendors.control_table import SIGN_MAGNITUDE, TWOS_COMPLEMENT, Register
+from dyadbot.bus.vendors.dynamixel import frames as frames_dynamixel
+from dyadbot.bus.vendors.feetech import frames as frames_feetech
+from dyadbot.bus.vendors.registry import vendor_for
 
 PING_ID1 = bytes.fromhex("fffffd0001030001194e")  # DESIGN.md: the SDK's ping of id 1
 
@@ -38,15 +39,15 @@ def test_dynamixel_crc_and_stuffing_match_the_sdk():
 
 def test_parsers_skip_garbage_and_keep_partial_packets():
     buf = bytearray(b"\x00\xff\x13" + PING_ID1 + PING_ID1[:5])
-    found = frames_dynamixel.parse(buf)
+    found = frames_dynamixel.parse_instructions(buf)
     assert [(i.servo_id, i.instruction) for i in found] == [(1, 1)]
     assert bytes(buf) == PING_ID1[:5]
     sts_ping = bytes([0xFF, 0xFF, 0x02, 0x02, 0x01, frames_feetech.checksum([0x02, 0x02, 0x01])])
     buf = bytearray(PING_ID1 + sts_ping)  # a Dynamixel packet is garbage to a Feetech bus
-    assert [(i.servo_id, i.instruction) for i in frames_feetech.parse(buf)] == [(2, 1)]
+    assert [(i.servo_id, i.instruction) for i in frames_feetech.parse_instructions(buf)] == [(2, 1)]
     corrupt = bytearray(sts_ping)
     corrupt[-1] ^= 0x10
-    assert frames_feetech.parse(corrupt) == []
+    assert frames_feetech.parse_instructions(corrupt) == []
 
 
 def test_register_encodings():
@@ -157,8 +158,8 @@ def test_the_xc330_m288_is_known_by_its_model_number():
     and a robot.toml that declares it is held to its data sheet's no-load speed."""
     from dataclasses import replace
 
-    from dyadbot.bus.dynamixel import RPM, TABLE
     from dyadbot.bus.scan import scan_port
+    from dyadbot.bus.vendors.dynamixel.table import RPM, TABLE
     from dyadbot.errors import RobotDescriptionError
     from dyadbot.robot import load_robot
     from dyadbot.robot_servo import check_servo

@@ -19,14 +19,14 @@ from bus_fixtures import (
     robots,
 )
 
-from dyadbot.bus import frames_dynamixel, frames_feetech
 from dyadbot.bus.driver import ServoBus
 from dyadbot.bus.joints import JointMap
 from dyadbot.bus.play import play_trajectory
 from dyadbot.bus.ticklink import TickLink
-from dyadbot.bus.vendor import vendor_for
+from dyadbot.bus.vendors.dynamixel import frames as frames_dynamixel
+from dyadbot.bus.vendors.registry import protocols, vendor_for
 
-PROTOCOLS = ("dynamixel2", "feetech_sts")
+PROTOCOLS = protocols()  # every shipped vendor
 
 
 @contextlib.contextmanager
@@ -68,16 +68,16 @@ def test_tick_packets_are_the_sdks_bytes(protocol):
             # result of its own addStuffing and sends them unstuffed. Both carry the same values.
             v = [0x00FDFFFF, 0x0000FFFF, 0xFD, -3, 0x00FDFFFF]
             bus.sync_write("goal_position", dict(zip(ids, v, strict=True)))
-            sdk, fast = frames_dynamixel.parse(bytearray(written(master))), frames_dynamixel.parse(
-                bytearray(link.goal_packet(v)))
+            sdk = frames_dynamixel.parse_instructions(bytearray(written(master)))
+            fast = frames_dynamixel.parse_instructions(bytearray(link.goal_packet(v)))
             assert len(sdk) == len(fast) == 1 and sdk[0].params == fast[0].params
             assert fast[0].size == sdk[0].size + 2  # two stuffed bytes
 
 
 def _reply(protocol: str, servo_id: int, value: int, error: int = 0) -> bytes:
-    reg = vendor_for(protocol).table["present_position"]
-    frames = frames_dynamixel if protocol == "dynamixel2" else frames_feetech
-    return frames.status_packet(servo_id, error, bytes(reg.to_bytes(value)))
+    vendor = vendor_for(protocol)
+    reg = vendor.table["present_position"]
+    return vendor.framing.status_packet(servo_id, error, bytes(reg.to_bytes(value)))
 
 
 def _scenarios(protocol: str, ids: list[int]) -> dict[str, bytes]:

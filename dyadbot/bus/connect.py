@@ -1,7 +1,7 @@
 """Open a robot's bus and prove it is the robot robot.toml describes, moving nothing.
 
 Every joint's servo must answer a ping with the expected model number. When none answers,
-the other baud rates of the family (and the other protocol) are tried so that the error can
+the other baud rates of the family (and the other protocols) are tried so that the error can
 say what is actually on the port.
 """
 
@@ -14,8 +14,8 @@ from dyadbot.bus.calibration import Calibration, joint_map, load_calibration
 from dyadbot.bus.driver import ServoBus
 from dyadbot.bus.errors import BusError, BusLost, ServoMismatchError
 from dyadbot.bus.joints import JointMap
-from dyadbot.bus.vendor import vendor_for
-from dyadbot.robot import PROTOCOLS, RobotDescription
+from dyadbot.bus.vendors.registry import protocols, vendor_for
+from dyadbot.robot import RobotDescription
 
 AUTO = "auto"
 
@@ -96,7 +96,7 @@ def _nothing_answers(bus: ServoBus, robot: RobotDescription) -> str:
             return (f"{base}, but they answer at {baud} baud: set [bus] baudrate = {baud} in "
                     f"{robot.path} (or change the servos' baud rate with the vendor's tool)")
     bus.close()
-    for other in PROTOCOLS:
+    for other in protocols():
         if other == robot.bus.protocol:
             continue
         probe = ServoBus(vendor_for(other), bus.path, configured, timeout_ms=bus.port.timeout_ms)

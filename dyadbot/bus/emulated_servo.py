@@ -5,13 +5,17 @@ position advances toward the goal at the velocity cap (or the model's top speed)
 torque is on; with torque off it stays, or follows `external` (a hand moving the joint).
 Every goal it accepts and every torque change is logged with its time, for the tests.
 
-Dynamixel servos model the Bus Watchdog (address 98, ROBOTIS e-Manual): with torque on and
-98 set to 1..127, a servo that receives no instruction packet (addressed to it, broadcast,
-or a sync packet listing it) for 98 × 20 ms stops where it is at that moment, applies
-Profile Velocity and Profile Acceleration as 0, reads −1 (0xFF) at 98, and answers every
-write to a goal register (Goal PWM/Current/Velocity 100–107, Goal Position 116–119) with a
-Data Range Error, changing nothing, until 98 is written 0 (writing another value there
-meanwhile is refused the same way). Its state is worked out when the next packet (or
+How it answers beyond its registers (its factory Return Delay Time, EEPROM writes refused
+while torque is on, the registers a tripped watchdog locks) is its vendor's `ServoQuirks`.
+
+Servos whose vendor names a `bus_watchdog` register (Dynamixel: address 98, ROBOTIS
+e-Manual) model the Bus Watchdog: with torque on and 98 set to 1..127, a servo that
+receives no instruction packet (addressed to it, broadcast, or a sync packet listing it)
+for 98 × 20 ms stops where it is at that moment, applies Profile Velocity and Profile
+Acceleration as 0, reads −1 (0xFF) at 98, and answers every write to a goal register
+(Dynamixel: Goal PWM/Current/Velocity 100–107, Goal Position 116–119) with a Data Range
+Error, changing nothing, until 98 is written 0 (writing another value there meanwhile is
+refused the same way). Its state is worked out when the next packet (or
 `update`) comes, for the moment it tripped: what the host sees is the same.
 """
 
@@ -22,12 +26,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from dyadbot.bus.vendor import Vendor
+from dyadbot.bus.vendors.base import Vendor
 
-ACCESS_ERROR_DXL = 7  # Protocol 2.0 error number: access error (e.g. EEPROM with torque on)
-DATA_RANGE_ERROR_DXL = 4  # Protocol 2.0 error number: data range error
 WATCHDOG_UNIT_S = 0.02
-GOAL_RANGES_DXL = ((100, 108), (116, 120))  # goal registers, read-only after a watchdog trip
 
 
 @dataclass
@@ -41,6 +42,7 @@ class VirtualServo:
     def __init__(self, vendor: Vendor, servo_id: int, model_number: int, *, baudrate: int = 1_000_000,
                  position: int = 2048, top_speed: float = 6.0, firmware: int = 45):
         self.vendor, self.table, self.id = vendor, vendor.table, int(servo_id)
+        self.quirks = quirks = vendor.servo
         self.regs = bytearray(256)
         self.logs = ServoLogs()
         self.present = float(position)
@@ -63,7 +65,6 @@ class VirtualServo:
         self._present = self._slot("present_position")
         self._health = self._slot(vendor.health_register)
         self._cap_scale = t.velocity_unit * t.ticks_per_rev / (2 * math.pi)  # ticks/s per cap unit
-        self._dxl = vendor.protocol == "dynamixel2"
         self._wd = t[vendor.bus_watchdog].address if vendor.bus_watchdog else None
         code = self.table.baud_code(baudrate)
         if code is None:
@@ -72,11 +73,11 @@ class VirtualServo:
         self._set("firmware", firmware)
         self._set("id", servo_id)
         self._set("baud_rate", code)
-        self._set("return_delay", 250 if vendor.protocol == "dynamixel2" else 0)
+        self._set("return_delay", quirks.factory_return_delay)
         self._set("goal_position", position)
         self._set("present_position", position)
-        if "lock" in self.table.registers:
-            self._set("lock", 1)
+        if vendor.eeprom_lock_register:
+            self._set(vendor.eeprom_lock_register, 1)  # EEPROM locked
 
     # --- register image --------------------------------------------------------------------
     def _slot(self, name: str) -> tuple[int, int, object]:
@@ -98,6 +99,11 @@ class VirtualServo:
     def get(self, name: str) -> int:
         reg = self.table[name]
         return reg.from_bytes(self.regs[reg.address: reg.address + reg.size])
+
+    def raw(self, name: str) -> bytes:
+        """A register's bytes as they stand in the image."""
+        reg = self.table[name]
+        return bytes(self.regs[reg.address: reg.address + reg.size])
 
     @property
     def torque(self) -> bool:
@@ -161,7 +167,7 @@ class VirtualServo:
             self.present = float(self.external(now))
 
     def reboot(self, now: float) -> None:
-        """Protocol 2.0 Reboot: alarms cleared, torque off, the Bus Watchdog off."""
+        """The Reboot instruction (where the vendor has it): alarms cleared, torque off, the Bus Watchdog off."""
         self.alarm = 0
         self.watchdog_tripped = False
         if self._wd is not None:
@@ -176,7 +182,7 @@ class VirtualServo:
 
     def _refused_after_trip(self, address: int, data: bytes) -> bool:
         end = address + len(data)
-        if any(address < b and a < end for a, b in GOAL_RANGES_DXL):
+        if any(address < b and a < end for a, b in self.quirks.watchdog_goal_ranges):
             return True
         return address <= self._wd < end and data[self._wd - address] != 0
 
@@ -186,14 +192,14 @@ class VirtualServo:
         return bytes(self.regs[address: address + length])
 
     def write(self, address: int, data: bytes, now: float) -> int:
-        """Apply a write; returns the Protocol 2.0 error number (0 = accepted)."""
+        """Apply a write; returns the status error it is answered with (0 = accepted)."""
         self.update(now)
-        torque = self._torque
-        if self._dxl and address < torque and self.regs[torque]:
-            return ACCESS_ERROR_DXL
+        torque, refused = self._torque, self.quirks.eeprom_torque_error
+        if refused is not None and address < torque and self.regs[torque]:
+            return refused
         end = address + len(data)
         if self.watchdog_tripped and self._refused_after_trip(address, data):
-            return DATA_RANGE_ERROR_DXL
+            return self.quirks.watchdog_error
         self.regs[address:end] = data
         if self.watchdog_tripped and address <= self._wd < end:  # 98 written 0: cleared
             self.watchdog_tripped = False

@@ -3,7 +3,8 @@
 `BusEmulator` opens a pty pair and serves the master side from a background thread; any
 program, the vendor SDKs included, opens the slave path exactly as it would /dev/ttyUSB0.
 Virtual servos (`emulated_servo.VirtualServo`) answer Dynamixel Protocol 2.0 or Feetech
-SCS/STS packets byte for byte. Servos only answer when the port's baud rate (read from the
+SCS/STS packets byte for byte, through the servo side of their vendor's framing and its
+quirks (`vendors`); an unknown protocol is an `UnknownProtocolError`. Servos only answer when the port's baud rate (read from the
 pty's termios) matches their own, as on a real bus.
 
 Options: `wire_timing` delays replies by the time the bytes would take on the wire at the
@@ -30,14 +31,13 @@ import tty
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 
-from dyadbot.bus import frames_dynamixel, frames_feetech
 from dyadbot.bus.emulated_servo import VirtualServo
 from dyadbot.bus.timerslack import request_realtime, tighten_timer_slack
-from dyadbot.bus.vendor import Vendor, vendor_for
+from dyadbot.bus.vendors.base import Vendor
+from dyadbot.bus.vendors.framing import BROADCAST, PING, READ, REBOOT, SYNC_READ, SYNC_WRITE, WRITE
+from dyadbot.bus.vendors.registry import vendor_for
 
 TCGETS2 = 0x802C542A  # Linux ioctl: termios2 with the actual baud rate
-BROADCAST = 0xFE
-PING, READ, WRITE, REBOOT, SYNC_READ, SYNC_WRITE = 0x01, 0x02, 0x03, 0x08, 0x82, 0x83
 USB_PACKET = 62  # payload bytes an FTDI-style adapter forwards per USB packet
 # Timed wake-ups of a thread come 50-100 µs late on a busy machine (more in a VM). The last
 # packet of each answer is waited for by polling over this final stretch, so that it leaves
@@ -80,7 +80,7 @@ class BusEmulator:
     def __init__(self, protocol: str, servos: Iterable[VirtualServo], *, wire_timing: bool = False,
                  faults: FaultPlan | None = None, realtime: bool = False):
         self.vendor: Vendor = vendor_for(protocol)
-        self.frames = frames_dynamixel if protocol == "dynamixel2" else frames_feetech
+        self.framing = self.vendor.framing
         self.servos: dict[int, VirtualServo] = {s.id: s for s in servos}
         self.wire_timing = wire_timing
         self.realtime = realtime  # serve at SCHED_FIFO, as hardware answers regardless of host load
@@ -225,7 +225,7 @@ class BusEmulator:
     def _handle(self, arrived: float) -> None:
         baud = port_baudrate(self._master)
         byte_time = 10.0 / baud if baud else 0.0
-        for ins in self.frames.parse(self._buffer):
+        for ins in self.framing.parse_instructions(self._buffer):
             self.stats.instructions += 1
             wire_end = max(arrived, self._wire_free) + ins.size * byte_time if self.wire_timing else arrived
             replies = self._execute(ins, baud, arrived)
@@ -283,17 +283,13 @@ class BusEmulator:
         return servo
 
     def _status(self, servo: VirtualServo, error: int = 0, params: bytes = b"") -> tuple[VirtualServo, bytes]:
-        return servo, self.frames.status_packet(servo.id, error | servo.error_byte(), params)
+        return servo, self.framing.status_packet(servo.id, error | servo.error_byte(), params)
 
     def _execute(self, ins, baud: int, now: float) -> list[tuple[VirtualServo, bytes]]:
-        dxl = self.vendor.protocol == "dynamixel2"
         p = ins.params
         out: list[tuple[VirtualServo, bytes]] = []
         if ins.instruction in (SYNC_READ, SYNC_WRITE):
-            if dxl:
-                addr, length, rest = p[0] | (p[1] << 8), p[2] | (p[3] << 8), p[4:]
-            else:
-                addr, length, rest = p[0], p[1], p[2:]
+            (addr, length), rest = self.framing.split(p, 2)
             if ins.instruction == SYNC_READ:
                 for servo_id in rest:
                     servo = self._answering(servo_id, baud, now)
@@ -311,25 +307,22 @@ class BusEmulator:
             servo = self._answering(servo_id, baud, now)
             if servo is None:
                 continue
-            reply = self._single(servo, ins.instruction, p, now, dxl)
+            reply = self._single(servo, ins.instruction, p, now)
             if reply is not None and (ins.servo_id != BROADCAST or ins.instruction == PING):
                 out.append(reply)
         return out
 
-    def _single(self, servo: VirtualServo, instruction: int, p: bytes, now: float, dxl: bool):
+    def _single(self, servo: VirtualServo, instruction: int, p: bytes, now: float):
+        quirks = self.vendor.servo
         if instruction == PING:
-            if dxl:
-                model = servo.get("model_number")
-                return self._status(servo, 0, bytes([model & 0xFF, model >> 8, servo.get("firmware")]))
-            return self._status(servo)
+            return self._status(servo, 0, b"".join(servo.raw(name) for name in quirks.ping_reply))
         if instruction == READ:
-            addr, length = (p[0] | (p[1] << 8), p[2] | (p[3] << 8)) if dxl else (p[0], p[1])
+            (addr, length), _ = self.framing.split(p, 2)
             return self._status(servo, 0, servo.read(addr, length, now))
         if instruction == WRITE:
-            addr, data = (p[0] | (p[1] << 8), p[2:]) if dxl else (p[0], p[1:])
-            error = servo.write(addr, bytes(data), now)
-            return self._status(servo, error if dxl else 0)
-        if instruction == REBOOT and dxl:
+            (addr,), data = self.framing.split(p, 1)
+            return self._status(servo, servo.write(addr, bytes(data), now))
+        if instruction == REBOOT and quirks.reboot:
             servo.reboot(now)
             return self._status(servo)
-        return self._status(servo, 2 if dxl else 0)  # instruction error
+        return self._status(servo, quirks.instruction_error)

@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 from dyadbot.bus.driver import ServoBus
 from dyadbot.bus.errors import BusLost
-from dyadbot.bus.vendor import vendor_for
-from dyadbot.robot import PROTOCOLS
+from dyadbot.bus.vendors.registry import protocols as known_protocols
+from dyadbot.bus.vendors.registry import vendor_for
 
 
 @dataclass(frozen=True)
@@ -24,11 +24,12 @@ class FoundServo:
                 f"model {self.model_number} ({self.model})")
 
 
-def scan_port(port: str, protocols: Sequence[str] = PROTOCOLS, baudrates: Iterable[int] | None = None,
+def scan_port(port: str, protocols: Sequence[str] = known_protocols(), baudrates: Iterable[int] | None = None,
               ids: Iterable[int] = range(0, 253), timeout_ms: float = 3.0,
               progress: Callable[[str], None] | None = None) -> list[FoundServo]:
-    """Every (protocol, baud, id) that answers. Dynamixel uses one broadcast ping per baud
-    rate; Feetech has none, so each id is pinged in turn."""
+    """Every (protocol, baud, id) that answers (by default over every vendor's protocol).
+    Where the SDK has a broadcast ping (Dynamixel) one per baud rate finds every id; else
+    (Feetech) each id is pinged in turn."""
     found: list[FoundServo] = []
     id_list = list(ids)
     bauds = list(baudrates) if baudrates is not None else None

@@ -7,8 +7,9 @@ every call and allocates a 1 KiB stuffing buffer per packet), one read call per 
 at a few hundred ticks per second is a large share of the wire time. `TickLink` sends the
 same bytes (the tests compare them with the SDKs', byte for byte), checks every reply as the
 SDKs do (header, id, length, error byte range, checksum or CRC-16, byte stuffing), and takes
-all replies of one sync read from one buffer. Everything else — pings, single-register reads
-and writes, torque on and off, the servo-side caps — still goes through the SDKs.
+all replies of one sync read from one buffer. The packets are the vendor's host-side framing
+(`vendors.<vendor>.frames`). Everything else — pings, single-register reads and writes,
+torque on and off, the servo-side caps — still goes through the SDKs.
 
 A sync read fails as a whole (None) when any reply is missing, late, mangled or short, as
 the SDKs' GroupSyncRead does; the caller counts it and may retry.
@@ -24,98 +25,9 @@ import time
 from collections.abc import Sequence
 
 from dyadbot.bus.errors import BusLost
-from dyadbot.bus.frames_dynamixel import crc16, stuff, unstuff
+from dyadbot.bus.vendors.framing import SYNC_READ, SYNC_WRITE
 
-SYNC_READ, SYNC_WRITE, BROADCAST = 0x82, 0x83, 0xFE
 _LOST = (OSError, ValueError, termios.error)
-
-
-class _Feetech:
-    """SCS/STS framing: FF FF ID LEN INST PARAMS CHK (LEN = INST/ERR + params + CHK)."""
-
-    min_status = 6  # FF FF ID LEN ERR CHK
-
-    @staticmethod
-    def instruction(instruction: int, params: bytes) -> bytes:
-        body = bytes([BROADCAST, len(params) + 2, instruction]) + params
-        return b"\xff\xff" + body + bytes([~sum(body) & 0xFF])
-
-    @staticmethod
-    def sync_params(address: int, size: int) -> bytes:
-        return bytes([address, size])
-
-    @staticmethod
-    def status(buf: bytearray, pos: int, end: int, want_id: int, size: int):
-        """One status packet at or after `pos`: (next pos, data, error) for `want_id`,
-        (next pos, None, None) for a valid packet of another id (skipped, as the SDK does),
-        "more" when it is incomplete, or "corrupt"."""
-        while True:
-            start = buf.find(b"\xff\xff", pos, end)
-            if start < 0:
-                return "more"
-            pos = start
-            if end - pos < 6:
-                return "more"
-            sid, length, error = buf[pos + 2], buf[pos + 3], buf[pos + 4]
-            if sid > 0xFD or length > 250 or error > 0x7F:  # not a packet start: skip a byte
-                pos += 1
-                continue
-            total = length + 4
-            if end - pos < total:
-                return "more"
-            if ~sum(buf[pos + 2: pos + total - 1]) & 0xFF != buf[pos + total - 1]:
-                return "corrupt"
-            if sid != want_id:
-                return pos + total, None, None
-            data = bytes(buf[pos + 5: pos + 5 + min(size, length - 2)])
-            return pos + total, data, error
-
-
-class _Dynamixel:
-    """Protocol 2.0 framing: FF FF FD 00 ID LEN_L LEN_H INST PARAMS CRC_L CRC_H, byte stuffing."""
-
-    min_status = 11  # header 4, id, length 2, 0x55, error, CRC 2
-
-    @staticmethod
-    def instruction(instruction: int, params: bytes) -> bytes:
-        body = stuff(bytes([instruction]) + params)
-        length = len(body) + 2
-        packet = bytes([0xFF, 0xFF, 0xFD, 0x00, BROADCAST, length & 0xFF, length >> 8]) + body
-        crc = crc16(packet)
-        return packet + bytes([crc & 0xFF, crc >> 8])
-
-    @staticmethod
-    def sync_params(address: int, size: int) -> bytes:
-        return bytes([address & 0xFF, address >> 8, size & 0xFF, size >> 8])
-
-    @staticmethod
-    def status(buf: bytearray, pos: int, end: int, want_id: int, size: int):
-        while True:
-            start = buf.find(b"\xff\xff\xfd", pos, end)
-            if start < 0:
-                return "more"
-            pos = start
-            if end - pos < 11:
-                return "more"
-            if buf[pos + 3] == 0xFD:  # FF FF FD FD is stuffing, not a header
-                pos += 1
-                continue
-            sid, length = buf[pos + 4], buf[pos + 5] | (buf[pos + 6] << 8)
-            if buf[pos + 3] != 0x00 or sid > 0xFC or length > 1024 or buf[pos + 7] != 0x55:
-                pos += 1
-                continue
-            total = length + 7
-            if end - pos < total:
-                return "more"
-            crc = buf[pos + total - 2] | (buf[pos + total - 1] << 8)
-            if crc16(buf[pos: pos + total - 2]) != crc:
-                return "corrupt"
-            if sid != want_id:
-                return pos + total, None, None
-            body = bytes(buf[pos + 7: pos + total - 2])
-            if b"\xff\xff\xfd\xfd" in buf[pos: pos + total - 2]:
-                body = unstuff(body)
-            return pos + total, body[2: 2 + size], body[1]
 
 
 class TickLink:
@@ -125,12 +37,12 @@ class TickLink:
     def __init__(self, bus, ids: Sequence[int]):
         self.bus = bus
         self.ids = tuple(int(i) for i in ids)
-        self.frames = _Dynamixel if bus.vendor.protocol == "dynamixel2" else _Feetech
+        self.framing = framing = bus.vendor.framing
         table = bus.table
         self.goal = table["goal_position"]
         self.present = table["present_position"]
-        self.read_request = self.frames.instruction(
-            SYNC_READ, self.frames.sync_params(self.present.address, self.present.size) + bytes(self.ids))
+        self.read_request = framing.instruction_packet(
+            SYNC_READ, framing.fields(self.present.address, self.present.size) + bytes(self.ids))
         self.reply_bytes = len(self.ids) * bus.vendor.packets.status(self.present.size)
         self.errors: dict[int, int] = {}  # status error byte per servo of the last good read
 
@@ -138,11 +50,11 @@ class TickLink:
     def goal_packet(self, ticks: Sequence[int]) -> bytes:
         """The sync write of Goal Position: `ticks` in the order of `ids`."""
         encode, size = self.goal.encode, self.goal.size
-        params = bytearray(self.frames.sync_params(self.goal.address, size))
+        params = bytearray(self.framing.fields(self.goal.address, size))
         for servo_id, value in zip(self.ids, ticks, strict=True):
             params.append(servo_id)
             params += encode(value).to_bytes(size, "little")
-        return self.frames.instruction(SYNC_WRITE, bytes(params))
+        return self.framing.instruction_packet(SYNC_WRITE, bytes(params))
 
     def send(self, data: bytes) -> float:
         """Discard stale input (a late reply must never pass as the next answer, as the SDKs'
@@ -171,12 +83,13 @@ class TickLink:
         deadline = sent_at + (self.reply_bytes * port.tx_time_per_byte + port.timeout_ms) / 1000.0
         fd = self._fd()
         buf = bytearray()
-        frames, size, ids = self.frames, self.present.size, self.ids
+        find, min_status = self.framing.find_status, self.framing.min_status
+        size, ids = self.present.size, self.ids
         values: list[int] = []
         errors: dict[int, int] = {}
         pos, k = 0, 0
         while k < len(ids):
-            out = frames.status(buf, pos, len(buf), ids[k], size) if len(buf) - pos >= frames.min_status else "more"
+            out = find(buf, pos, len(buf), ids[k], size) if len(buf) - pos >= min_status else "more"
             if out == "more":
                 chunk = self._read(fd, deadline)
                 if chunk is None:

@@ -288,10 +288,10 @@ def _dry_run(traj, args, robots) -> int:
 
 def cmd_scan(args) -> int:
     from dyadbot.bus.scan import scan_port
-    from dyadbot.robot import PROTOCOLS
+    from dyadbot.bus.vendors.registry import protocols as known_protocols
 
     require_port(args.port, daemon_ok=False)
-    protocols = PROTOCOLS if args.protocol == "all" else (args.protocol,)
+    protocols = known_protocols() if args.protocol == "all" else (args.protocol,)
     bauds = [int(_number(b, "--baud", 1, 10_000_000)) for b in args.baud.split(",")] if args.baud else None
     ids = _ids(args.ids)
     progress = None if args.quiet else (lambda msg: print(f"scanning {msg} ...", file=sys.stderr))

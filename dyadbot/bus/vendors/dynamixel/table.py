@@ -1,13 +1,10 @@
-"""Dynamixel X series over Protocol 2.0 (`dynamixel_sdk`): control table and SDK wiring."""
+"""Dynamixel X series control table (Protocol 2.0) and its Hardware Error Status bits."""
 
 from __future__ import annotations
 
 import math
 
-import dynamixel_sdk
-
-from dyadbot.bus.control_table import TWOS_COMPLEMENT, ControlTable, Register
-from dyadbot.bus.vendor import PacketSizes, Vendor
+from dyadbot.bus.vendors.control_table import TWOS_COMPLEMENT, ControlTable, Register
 
 RPM = 2 * math.pi / 60.0
 
@@ -51,18 +48,3 @@ TABLE = ControlTable(
 # Hardware Error Status (70) bits, Dynamixel X e-Manual.
 ERROR_BITS = {0x01: "input voltage error", 0x04: "overheating", 0x08: "motor encoder error",
               0x10: "electrical shock", 0x20: "overload"}
-
-VENDOR = Vendor(
-    protocol="dynamixel2",
-    table=TABLE,
-    sdk=dynamixel_sdk,
-    make_packet_handler=lambda: dynamixel_sdk.PacketHandler(2.0),
-    # FF FF FD 00 ID LEN_L LEN_H INST ... CRC_L CRC_H = 10; status adds the error byte.
-    packets=PacketSizes(instruction_overhead=10, status_overhead=11, sync_header=4),
-    broadcast_ping=True,
-    health_register="hardware_error",
-    error_bits=ERROR_BITS,
-    alert_bit=0x80,
-    eeprom_lock_register=None,
-    bus_watchdog="bus_watchdog",
-)

@@ -1,7 +1,8 @@
 """Control tables as plain data: register addresses, sizes and value encodings.
 
-Each vendor module (`dynamixel`, `feetech`) fills one `ControlTable`; the drivers and the
-emulator both read their addresses from it, so the two can never disagree.
+Each vendor package (`vendors.dynamixel`, `vendors.feetech`) fills one `ControlTable` in its
+`table` module; the drivers and the emulator both read their addresses from it, so the two
+can never disagree.
 """
 
 from __future__ import annotations

@@ -1,18 +1,13 @@
-"""Feetech STS3215 (SCS/STS protocol, `scservo_sdk` from feetech-servo-sdk): table and wiring.
+"""Feetech STS3215 control table (SCS/STS protocol) and its status error bits.
 
-The PyPI SDK offers `PacketHandler(0)` (0 = little-endian words, as the STS series uses)
-and the group sync classes, but no `sms_sts` convenience class, so everything here goes
-through the generic packet handler. Positions use sign-magnitude with the sign in bit 15.
+Positions use sign-magnitude with the sign in bit 15.
 """
 
 from __future__ import annotations
 
 import math
 
-import scservo_sdk
-
-from dyadbot.bus.control_table import SIGN_MAGNITUDE, ControlTable, Register
-from dyadbot.bus.vendor import PacketSizes, Vendor
+from dyadbot.bus.vendors.control_table import SIGN_MAGNITUDE, ControlTable, Register
 
 STEP = 2 * math.pi / 4096  # rad per encoder step
 
@@ -51,17 +46,3 @@ TABLE = ControlTable(
 # Status error byte / Status register (65) bits.
 ERROR_BITS = {0x01: "input voltage error", 0x02: "angle sensor error", 0x04: "overheating",
               0x08: "over-current", 0x20: "overload"}
-
-VENDOR = Vendor(
-    protocol="feetech_sts",
-    table=TABLE,
-    sdk=scservo_sdk,
-    make_packet_handler=lambda: scservo_sdk.PacketHandler(0),
-    # FF FF ID LEN INST ... CHK = 6; status FF FF ID LEN ERR ... CHK = 6.
-    packets=PacketSizes(instruction_overhead=6, status_overhead=6, sync_header=2),
-    broadcast_ping=False,
-    health_register="status",
-    error_bits=ERROR_BITS,
-    alert_bit=0,
-    eeprom_lock_register="lock",
-)
