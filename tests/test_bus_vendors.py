@@ -19,7 +19,7 @@ from dyadbot.robot import load_robot
 from dyadbot.robot_servo import servo_table
 
 SHIPPED = ("dynamixel2", "feetech_sts")
-KNOWN = r"use one of dynamixel2, feetech_sts$"
+KNOWN = f"use one of {', '.join(SHIPPED)}$"
 
 
 def _can_robot():
