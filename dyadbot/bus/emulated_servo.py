@@ -15,8 +15,8 @@ for 98 × 20 ms stops where it is at that moment, applies Profile Velocity and P
 Acceleration as 0, reads −1 (0xFF) at 98, and answers every write to a goal register
 (Dynamixel: Goal PWM/Current/Velocity 100–107, Goal Position 116–119) with a Data Range
 Error, changing nothing, until 98 is written 0 (writing another value there meanwhile is
-refused the same way). Its state is worked out when the next packet (or
-`update`) comes, for the moment it tripped: what the host sees is the same.
+refused the same way). Its state is worked out when the next packet (or `update`) comes,
+for the moment it tripped: what the host sees is the same.
 """
 
 from __future__ import annotations
@@ -167,7 +167,8 @@ class VirtualServo:
             self.present = float(self.external(now))
 
     def reboot(self, now: float) -> None:
-        """The Reboot instruction (where the vendor has it): alarms cleared, torque off, the Bus Watchdog off."""
+        """The Reboot instruction (where the vendor has one): alarms cleared, torque off, the
+        Bus Watchdog off."""
         self.alarm = 0
         self.watchdog_tripped = False
         if self._wd is not None:

@@ -53,6 +53,8 @@ class ServoQuirks:
 
 @dataclass(frozen=True)
 class Vendor:
+    """One servo family: everything the driver, the streamer and the emulator need of it."""
+
     protocol: str  # robot.toml's [bus] protocol
     table: ControlTable
     framing: Framing

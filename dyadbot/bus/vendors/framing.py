@@ -33,6 +33,8 @@ class Instruction:
 
 @dataclass(frozen=True)
 class Framing:
+    """One protocol's packets: four functions and two sizes."""
+
     field_width: int  # bytes of an address or length field
     min_status: int  # bytes of the shortest status packet
     # host side
