@@ -44,13 +44,14 @@ class TickLink:
         self.read_request = framing.instruction_packet(
             SYNC_READ, framing.fields(self.present.address, self.present.size) + bytes(self.ids))
         self.reply_bytes = len(self.ids) * bus.vendor.packets.status(self.present.size)
+        self._goal_fields = framing.fields(self.goal.address, self.goal.size)
         self.errors: dict[int, int] = {}  # status error byte per servo of the last good read
 
     # --- sending --------------------------------------------------------------------------------
     def goal_packet(self, ticks: Sequence[int]) -> bytes:
         """The sync write of Goal Position: `ticks` in the order of `ids`."""
         encode, size = self.goal.encode, self.goal.size
-        params = bytearray(self.framing.fields(self.goal.address, size))
+        params = bytearray(self._goal_fields)
         for servo_id, value in zip(self.ids, ticks, strict=True):
             params.append(servo_id)
             params += encode(value).to_bytes(size, "little")
