@@ -3,6 +3,8 @@
 `play_trajectory` and the live loop run the control loops in a bus process of their own
 (`server`, fed by `client`), which locks the ports (`portlock`) and arms the servos' Bus
 Watchdog where they have one (`watchdog`); `tracking` stops a joint that does not follow.
+What each servo family is (control table, framing both ways, quirks) lives in `vendors`, one
+package per vendor, found by `vendors.registry.vendor_for(protocol)`.
 
 Public API:
     play_trajectory(traj, ports, robots=None, options=None) -> PlayReport
