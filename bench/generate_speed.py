@@ -33,10 +33,10 @@ def build_untrained(out: Path, int8: bool = False) -> Path:
 
     import torch
 
+    from dyadbot.modelformat.parts import TOKEN_ORDER
     from dyadbot.training.config import load_config
     from dyadbot.training.export import export_model_dir
     from dyadbot.training.loop import LoopSettings, train
-    from dyadbot.training.parts import TOKEN_ORDER
     from dyadbot.training.toy import toy_clips
     from dyadbot.training.train_face import face_task
     from dyadbot.training.train_transformer import run

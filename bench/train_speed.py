@@ -19,9 +19,9 @@ import torch
 from torch.utils.data import default_collate
 
 from dyadbot.audio import FeatureConfig
+from dyadbot.modelformat.parts import VQ_STREAMS, stream
 from dyadbot.training.config import load_config
 from dyadbot.training.loop import lr_lambda, seed_everything
-from dyadbot.training.parts import VQ_STREAMS, stream
 from dyadbot.training.toy import toy_clips
 from dyadbot.training.train_face import face_task
 from dyadbot.training.train_transformer import TokenClip, chain_config, token_task

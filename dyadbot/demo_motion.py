@@ -1,9 +1,8 @@
 """The bundled example: a short scripted two-person exchange, made in code (no data files).
 
 Person A talks first with beat gestures while B listens, nods and smiles; then they swap.
-Rest posture figures (collar, shoulder, elbow, neck, head axis-angles) are the medians
-measured on the real BEAT2 clip in ../shared/data (speaker "scott"), so the arms hang and
-bend the way a seated, talking person's do; only those figures carry over, not the data.
+It starts from the layout's rest posture (`smplx_layout.rest_pose`: medians measured on a
+real BEAT2 talker), so the arms hang and bend the way a seated, talking person's do.
 """
 
 from __future__ import annotations
@@ -13,25 +12,7 @@ from scipy.spatial.transform import Rotation
 
 from dyadbot import smplx_layout as L
 from dyadbot.motion import DyadMotion
-
-# Median axis-angles of BEAT2 2_scott_0_1_1 (measured with numpy.median over all frames).
-REST_ROTVECS = {
-    "pelvis": (-0.301, 0.0, 0.0),
-    "spine1": (0.255, 0.047, 0.002), "spine2": (0.108, -0.053, -0.005),
-    "spine3": (0.098, -0.017, 0.054), "neck": (0.158, -0.068, 0.013),
-    "head": (-0.044, -0.078, 0.074), "left_collar": (0.051, -0.177, -0.253),
-    "left_shoulder": (0.025, -0.267, -0.912), "left_elbow": (0.275, -0.675, 0.117),
-    "right_collar": (0.051, 0.177, 0.253), "right_shoulder": (0.072, 0.239, 0.919),
-    "right_elbow": (-0.072, 1.159, -0.336),
-}
-
-
-def rest_pose() -> np.ndarray:
-    """One (165,) pose: seated, arms down, elbows bent, looking ahead at the partner."""
-    pose = np.zeros(L.POSE_DIM)
-    for name, rv in REST_ROTVECS.items():
-        pose[L.pose_columns([L.joint_index(name)])] = rv
-    return pose
+from dyadbot.smplx_layout import rest_pose
 
 
 def bump(t: np.ndarray, centre: float, width: float) -> np.ndarray:

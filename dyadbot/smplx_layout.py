@@ -150,4 +150,25 @@ def _canonical_offsets() -> np.ndarray:
 
 CANONICAL_OFFSETS = _canonical_offsets()
 
+# The rest posture: median axis-angles of the real BEAT2 talker in ../shared/data
+# (2_scott_0_1_1, numpy.median over all frames); only these figures carry over, not the data.
+REST_ROTVECS = {
+    "pelvis": (-0.301, 0.0, 0.0),
+    "spine1": (0.255, 0.047, 0.002), "spine2": (0.108, -0.053, -0.005),
+    "spine3": (0.098, -0.017, 0.054), "neck": (0.158, -0.068, 0.013),
+    "head": (-0.044, -0.078, 0.074), "left_collar": (0.051, -0.177, -0.253),
+    "left_shoulder": (0.025, -0.267, -0.912), "left_elbow": (0.275, -0.675, 0.117),
+    "right_collar": (0.051, 0.177, 0.253), "right_shoulder": (0.072, 0.239, 0.919),
+    "right_elbow": (-0.072, 1.159, -0.336),
+}
+
+
+def rest_pose() -> np.ndarray:
+    """One (165,) pose: seated, arms down, elbows bent, looking ahead at the partner."""
+    pose = np.zeros(POSE_DIM)
+    for name, rv in REST_ROTVECS.items():
+        pose[pose_columns([joint_index(name)])] = rv
+    return pose
+
+
 assert len(JOINT_NAMES) == N_JOINTS and len(PARENTS) == N_JOINTS

@@ -30,10 +30,10 @@ def _isolated_config(tmp_path_factory, monkeypatch):
 def tiny_model(tmp_path_factory):
     """VQ-VAEs, face regressor and transformer (tiny preset, a few steps) → exported folder."""
     torch = pytest.importorskip("torch")
+    from dyadbot.modelformat.parts import TOKEN_ORDER
     from dyadbot.training.config import load_config
     from dyadbot.training.export import export_model_dir
     from dyadbot.training.loop import LoopSettings, train
-    from dyadbot.training.parts import TOKEN_ORDER
     from dyadbot.training.toy import toy_clips
     from dyadbot.training.train_face import face_task
     from dyadbot.training.train_transformer import run

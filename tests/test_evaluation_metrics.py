@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from dyadbot import smplx_layout as L
-from dyadbot.demo_motion import rest_pose
 from dyadbot.evaluation import beat, rules
 from dyadbot.evaluation.correlation import LagCorrelation, ccc, ccc_columns
 from dyadbot.evaluation.face import face_l2, face_lvd
@@ -15,6 +14,7 @@ from dyadbot.evaluation.frechet import frechet_distance
 from dyadbot.evaluation.roles import role_masks, role_windows
 from dyadbot.evaluation.table import num
 from dyadbot.evaluation.variation import SeedVariation, TimeVariation
+from dyadbot.smplx_layout import rest_pose
 
 FPS = 30.0
 

@@ -14,11 +14,11 @@ ort = pytest.importorskip("onnxruntime")
 from dyadbot.audio import FeatureStats  # noqa: E402
 from dyadbot.cli.main import main  # noqa: E402
 from dyadbot.errors import InputError  # noqa: E402
+from dyadbot.modelformat.manifest import Manifest  # noqa: E402
+from dyadbot.modelformat.parts import TOKEN_ORDER, VQ_STREAMS  # noqa: E402
 from dyadbot.training.config import load_config  # noqa: E402
 from dyadbot.training.export import export_model_dir  # noqa: E402
 from dyadbot.training.loop import LoopSettings, train  # noqa: E402
-from dyadbot.training.manifest import Manifest  # noqa: E402
-from dyadbot.training.parts import TOKEN_ORDER, VQ_STREAMS  # noqa: E402
 from dyadbot.training.toy import toy_clips  # noqa: E402
 from dyadbot.training.train_face import face_task, load_face  # noqa: E402
 from dyadbot.training.train_vqvae import load_vqvae, vqvae_task  # noqa: E402

@@ -162,10 +162,10 @@ def test_int8_dynamic_quantisation_runs(exported, tmp_path):
 
 def test_clips_to_tokens_to_training_to_model_dir(tmp_path):
     """Toy dyadic clips → five (briefly trained) VQ-VAEs → tokens → transformer → export."""
+    from dyadbot.modelformat.parts import TOKEN_ORDER
     from dyadbot.training.config import load_config
     from dyadbot.training.export import export_model_dir
     from dyadbot.training.loop import LoopSettings, train
-    from dyadbot.training.parts import TOKEN_ORDER
     from dyadbot.training.toy import toy_clips
     from dyadbot.training.train_transformer import load_transformer, run
     from dyadbot.training.train_vqvae import vqvae_task

@@ -24,10 +24,10 @@ from dyadbot.live.generator import LiveGenerator
 @pytest.fixture(scope="module")
 def models(tiny_model, tmp_path_factory):
     torch = pytest.importorskip("torch")
+    from dyadbot.modelformat.parts import TOKEN_ORDER
     from dyadbot.training.config import load_config
     from dyadbot.training.export import export_model_dir
     from dyadbot.training.loop import LoopSettings
-    from dyadbot.training.parts import TOKEN_ORDER
     from dyadbot.training.toy import toy_clips
     from dyadbot.training.train_transformer import run
 

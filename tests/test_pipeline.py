@@ -12,8 +12,8 @@ torch = pytest.importorskip("torch")
 ort = pytest.importorskip("onnxruntime")
 
 from dyadbot.cli.main import main  # noqa: E402
-from dyadbot.training.manifest import Manifest  # noqa: E402
-from dyadbot.training.parts import TOKEN_ORDER, VQ_STREAMS  # noqa: E402
+from dyadbot.modelformat.manifest import Manifest  # noqa: E402
+from dyadbot.modelformat.parts import TOKEN_ORDER, VQ_STREAMS  # noqa: E402
 
 torch.set_num_threads(1)
 

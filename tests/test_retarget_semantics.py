@@ -16,9 +16,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from dyadbot import smplx_layout as L
-from dyadbot.demo_motion import rest_pose
 from dyadbot.motion import DyadMotion
 from dyadbot.robot import load_robot
+from dyadbot.smplx_layout import rest_pose
 from retarget import retarget_motion
 from sim.scene import build_scene
 

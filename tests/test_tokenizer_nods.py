@@ -17,7 +17,7 @@ import pytest
 from dyadbot.corpus.calibration import head_angles
 from dyadbot.corpus.identity import make_identities
 from dyadbot.corpus.motion_rules import MotionParams, Nod, PersonInput, person_motion
-from dyadbot.training.parts import part_features, write_part
+from dyadbot.modelformat.parts import part_features, write_part
 
 MODEL = Path(__file__).resolve().parents[1] / "dyadbot" / "models" / "default"
 FPS = 30.0

@@ -23,6 +23,7 @@ torch = pytest.importorskip("torch")
 from dyadbot.cli.main import main  # noqa: E402
 from dyadbot.corpus import SkippedClip  # noqa: E402
 from dyadbot.data import ConvertSpec, convert_beat2  # noqa: E402
+from dyadbot.modelformat.parts import TOKEN_ORDER, VQ_STREAMS, part_dim, stream  # noqa: E402
 from dyadbot.training import checkpoint as ck  # noqa: E402
 from dyadbot.training.config import load_config  # noqa: E402
 from dyadbot.training.curves import read_curve  # noqa: E402
@@ -33,7 +34,6 @@ from dyadbot.training.data import (  # noqa: E402
     stream_windows,
 )
 from dyadbot.training.encoders import ConditionConfig  # noqa: E402
-from dyadbot.training.parts import TOKEN_ORDER, VQ_STREAMS, part_dim, stream  # noqa: E402
 from dyadbot.training.sources import read_clips  # noqa: E402
 from dyadbot.training.toy import write_toy_corpus  # noqa: E402
 from dyadbot.training.train_face import face_task  # noqa: E402

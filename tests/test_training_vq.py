@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 torch = pytest.importorskip("torch")
 
 from dyadbot import smplx_layout as L  # noqa: E402
-from dyadbot.training import rotation6d as R  # noqa: E402
+from dyadbot.modelformat import rotation6d as R  # noqa: E402
+from dyadbot.modelformat.parts import part_dim, part_features, write_part  # noqa: E402
 from dyadbot.training.config import load_config  # noqa: E402
 from dyadbot.training.curves import read_curve  # noqa: E402
 from dyadbot.training.loop import LoopSettings  # noqa: E402
-from dyadbot.training.parts import part_dim, part_features, write_part  # noqa: E402
 from dyadbot.training.quantizer import EMAQuantizer  # noqa: E402
 from dyadbot.training.toy import toy_clips, toy_motion  # noqa: E402
 from dyadbot.training.train_vqvae import load_vqvae, run  # noqa: E402
@@ -20,13 +21,11 @@ from dyadbot.training.train_vqvae import load_vqvae, run  # noqa: E402
 torch.set_num_threads(1)
 
 
-def test_sixd_round_trip_numpy_and_torch_agree():
+def test_sixd_round_trip():
     rv = np.random.default_rng(0).normal(0, 1.0, (50, 3))
     sixd = R.rotvec_to_sixd(rv)
     np.testing.assert_allclose(R.sixd_to_rotvec(sixd), rv, atol=1e-9)
-    t6 = R.rotvec_to_sixd_torch(torch.from_numpy(rv))
-    np.testing.assert_allclose(t6.numpy(), sixd, atol=1e-12)
-    np.testing.assert_allclose(R.sixd_to_matrix_torch(t6).numpy(), R.sixd_to_matrix(sixd), atol=1e-12)
+    np.testing.assert_allclose(R.sixd_to_matrix(sixd), Rotation.from_rotvec(rv).as_matrix(), atol=1e-12)
     # any 6 numbers give a proper rotation
     m = R.sixd_to_matrix(np.random.default_rng(1).normal(size=(20, 6)))
     np.testing.assert_allclose(m @ np.swapaxes(m, -1, -2), np.broadcast_to(np.eye(3), m.shape), atol=1e-9)
@@ -43,7 +42,7 @@ def test_part_features_round_trip(part, n_expr, dim):
     assert feats.shape == (motion.n_frames, dim) == (motion.n_frames, part_dim(part, n_expr))
     out_p, out_e = np.zeros_like(poses), np.zeros((motion.n_frames, 10))
     write_part(out_p, out_e, part, feats)
-    from dyadbot.training.parts import PART_JOINTS
+    from dyadbot.modelformat.parts import PART_JOINTS
 
     cols = L.pose_columns(PART_JOINTS[part])
     np.testing.assert_allclose(out_p[:, cols], poses[:, cols], atol=1e-5)

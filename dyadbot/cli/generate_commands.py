@@ -203,7 +203,7 @@ def cmd_variance(args) -> int:
     from dyadbot.generator import GenerationSettings, SamplingSettings, load_model
     from dyadbot.generator.calibrate import calibrate
     from dyadbot.generator.variance import describe
-    from dyadbot.training.manifest import MANIFEST_FILE
+    from dyadbot.modelformat.manifest import MANIFEST_FILE
 
     root = Path(args.model)
     if not (args.remove or args.data):

@@ -90,7 +90,7 @@ def cmd_train_vqvae(args) -> int:
 
 def _vq_streams(data, clips) -> tuple[str, ...]:
     """The streams `--stream all` trains: those some clip has data for (with a note if not all)."""
-    from dyadbot.training.parts import VQ_STREAMS, stream
+    from dyadbot.modelformat.parts import VQ_STREAMS, stream
 
     if all(c.motion.speaking.all() or c.marker.speaker_only for c in clips):
         streams = tuple(s for s in VQ_STREAMS if stream(s).role == "speaker")
@@ -189,8 +189,8 @@ def cmd_train_fgd(args) -> int:
 
 def _vq_paths(items: list[str]) -> dict[str, Path]:
     """--vq values: STREAM=RUN items, run folders/checkpoints, or a folder of stream folders."""
+    from dyadbot.modelformat.parts import VQ_STREAMS
     from dyadbot.training import checkpoint as ck
-    from dyadbot.training.parts import VQ_STREAMS
 
     out: dict[str, Path] = {}
     for item in items:

@@ -49,7 +49,7 @@ BEAT2 = MotionFigures(
     hands_moving_fraction=0.95, wrist_peaks_per_s=1.62, jaw_open_p95=0.041,
     finger_curl=(0.377, 0.27, 0.061),
 )
-# Other BEAT2 figures the rules use: the rest posture is dyadbot.demo_motion.REST_ROTVECS
+# Other BEAT2 figures the rules use: the rest posture is dyadbot.smplx_layout.REST_ROTVECS
 # (per-joint medians of the same clip); FLAME expression component 1 (the "smile" cue)
 # spans 0.56 between its 5th and 95th percentiles, so a full smile adds about 0.6.
 SMILE_SPAN = 0.56

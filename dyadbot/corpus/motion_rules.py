@@ -18,7 +18,7 @@ from scipy.spatial.transform import Rotation
 from dyadbot import smplx_layout as L
 from dyadbot.corpus.calibration import BEAT2, SMILE_SPAN, global_rotations
 from dyadbot.corpus.identity import EMOTIONS, Identity
-from dyadbot.demo_motion import rest_pose
+from dyadbot.smplx_layout import rest_pose
 
 EXPRESSION_DIM = 100  # FLAME's 100 coefficients, as BEAT2 stores them
 

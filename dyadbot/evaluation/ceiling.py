@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from dyadbot.modelformat.parts import part_features, write_part
 from dyadbot.motion import DyadMotion
-from dyadbot.training.parts import part_features, write_part
 
 ROLE_PARTS = {"speaker": ("body", "hands"), "listener": ("body", "hands", "face")}
 

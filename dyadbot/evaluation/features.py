@@ -10,7 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from dyadbot import smplx_layout as L
-from dyadbot.training.parts import part_features
+from dyadbot.modelformat.parts import part_features
 
 # the gesture: upper body and both hands (what FGD and the raw-pose Fréchet distances see)
 GESTURE_JOINTS = L.UPPER_BODY + L.HANDS

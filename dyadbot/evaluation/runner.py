@@ -12,7 +12,7 @@ corpus's happy turns and of its sad turns (`style_vector` of those turns' audio)
 `dyadbot.corpus.iter_beat2`): one real speaker per clip, no listener. The mono recording is
 generated as "A talks, B listens" and A's motion is scored against the recording's motion
 (the speaker table only). Clip folders made by `dyadbot data` carry a clip.json
-(`dyadbot.training.marker`): a speaker-only clip (BEAT2 converted) is scored as BEAT2 is, a
+(`dyadbot.corpus.marker`): a speaker-only clip (BEAT2 converted) is scored as BEAT2 is, a
 clip without real face data (Seamless Interaction) adds nothing to the face columns, and a
 folder may mix them with two-person clips.
 """
@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 
 from dyadbot.corpus.dataset import CorpusClip, LoadReport, iter_beat2, iter_clips
+from dyadbot.corpus.marker import MARKER_FILE, PLAIN, ClipMarker, ClipMarkerError, read_marker
 from dyadbot.errors import InputError
 from dyadbot.evaluation import baselines as B
 from dyadbot.evaluation.extractor import load_extractor
@@ -47,7 +48,6 @@ from dyadbot.evaluation.results import (
 from dyadbot.evaluation.roles import ROLES
 from dyadbot.evaluation.rules import emotion_frames
 from dyadbot.motion import DyadMotion
-from dyadbot.training.marker import MARKER_FILE, PLAIN, ClipMarker, ClipMarkerError, read_marker
 
 MIN_CLIP_S = 2.0  # a shorter clip has no 32-frame window of a role to speak of
 HIGH, LOW = "happy", "sad"  # the corpus's high- and low-arousal emotions

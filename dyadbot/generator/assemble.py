@@ -6,9 +6,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from dyadbot.demo_motion import rest_pose
+from dyadbot.modelformat.parts import write_part
 from dyadbot.motion import DyadMotion
-from dyadbot.training.parts import write_part
+from dyadbot.smplx_layout import rest_pose
 
 
 def to_poses(features: np.ndarray, spans: dict[str, tuple[int, int]]

@@ -25,7 +25,7 @@ from dyadbot.generator.engine import Engine, GenerationSettings
 from dyadbot.generator.features import normalise, person_features, speaking_flags
 from dyadbot.generator.model import GeneratorModel, part_spans
 from dyadbot.generator.variance import DEFAULT_CAP, VarianceMeter
-from dyadbot.training.parts import part_features
+from dyadbot.modelformat.parts import part_features
 
 
 def calibrate(model: GeneratorModel, data: str | os.PathLike, cap: float = DEFAULT_CAP,

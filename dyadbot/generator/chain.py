@@ -14,7 +14,7 @@ import numpy as np
 
 from dyadbot.generator.model import GeneratorModel, StageSpec
 from dyadbot.generator.sampling import SamplingSettings, draw
-from dyadbot.training.parts import TOKEN_ORDER
+from dyadbot.modelformat.parts import TOKEN_ORDER
 
 N_STREAMS = len(TOKEN_ORDER)
 

@@ -31,16 +31,13 @@ from dyadbot.generator.model import GeneratorModel, part_spans
 from dyadbot.generator.roles import RoleTracker, step_flags
 from dyadbot.generator.sampling import SamplingSettings
 from dyadbot.generator.smoothing import WindowSmoother
-from dyadbot.training.parts import TOKEN_ORDER
+from dyadbot.modelformat.parts import PARTS, ROLES, STREAMS, TOKEN_ORDER
 
-SB, SH, LB, LH, LF = range(len(TOKEN_ORDER))
-PARTS = ("body", "hands", "face")
-ROLE_STREAMS = {  # role → part → VQ stream (None: the face regressor)
-    "speaker": {"body": "speaker_body", "hands": "speaker_hands", "face": None},
-    "listener": {"body": "listener_body", "hands": "listener_hands", "face": "listener_face"},
-}
-SLOT_OF = {("speaker", "body"): SB, ("speaker", "hands"): SH, ("listener", "body"): LB,
-           ("listener", "hands"): LH, ("listener", "face"): LF}
+# (role, part) → its token's slot within a window step, from the model format's token order
+SLOT_OF = {(STREAMS[s].role, STREAMS[s].part): i for i, s in enumerate(TOKEN_ORDER)}
+# role → part → its VQ stream, or None where no token carries it (the speaker's face: regressed)
+ROLE_STREAMS = {role: {part: STREAMS[f"{role}_{part}"].name if (role, part) in SLOT_OF else None
+                       for part in PARTS} for role in ROLES}
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,8 @@ from dyadbot.errors import InputError
 from dyadbot.generator.columns import feature_columns
 from dyadbot.generator.errors import ModelDirError
 from dyadbot.generator.variance import VarianceGain, from_manifest
-from dyadbot.training.manifest import MANIFEST_FILE, Manifest
-from dyadbot.training.parts import TOKEN_ORDER
+from dyadbot.modelformat.manifest import MANIFEST_FILE, Manifest
+from dyadbot.modelformat.parts import TOKEN_ORDER
 
 REEXPORT = "re-export it with `dyadbot export` (docs/training.md)"
 

@@ -25,7 +25,7 @@ from torch.utils.data import Dataset
 
 from dyadbot.audio import FEATURE_NAMES, AudioFeatures, FeatureStats
 from dyadbot.errors import InputError
-from dyadbot.training.parts import PARTS, part_features, stream
+from dyadbot.modelformat.parts import PARTS, part_features, stream
 from dyadbot.training.sources import Clip
 
 UNKNOWN_IDENTITY = 0

@@ -32,9 +32,9 @@ from torch import nn
 from dyadbot import __version__
 from dyadbot.atomic import atomic_dir
 from dyadbot.errors import InputError
+from dyadbot.modelformat.manifest import MANIFEST_FILE, Manifest
+from dyadbot.modelformat.parts import TOKEN_ORDER, part_layout
 from dyadbot.training import checkpoint as ck
-from dyadbot.training.manifest import MANIFEST_FILE, Manifest
-from dyadbot.training.parts import TOKEN_ORDER, part_layout
 
 PARITY_TOL = 1e-4
 OPSET = 17

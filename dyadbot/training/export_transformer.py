@@ -21,7 +21,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from dyadbot.training.parts import TOKEN_ORDER
+from dyadbot.modelformat.parts import TOKEN_ORDER
 from dyadbot.training.transformer import ChainGenerator, ChainTransformer
 
 OPSET = 17

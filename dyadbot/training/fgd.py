@@ -37,12 +37,12 @@ from dyadbot.atomic import atomic_dir
 from dyadbot.errors import InputError
 from dyadbot.evaluation.extractor import FORMAT, FORMAT_VERSION, GRAPH_FILE, MANIFEST_FILE
 from dyadbot.evaluation.features import GESTURE_6D_DIM, GESTURE_JOINTS, gesture_features
+from dyadbot.modelformat.rotation6d import sixd_to_matrix
 from dyadbot.smplx_layout import JOINT_NAMES
 from dyadbot.training import checkpoint as ck
 from dyadbot.training.config import OptimConfig
 from dyadbot.training.data import data_description, split_clips
 from dyadbot.training.loop import LoopSettings, StepResult, TrainResult, TrainTask, train
-from dyadbot.training.rotation6d import sixd_to_matrix
 from dyadbot.training.sources import Clip
 
 KIND = "fgd"

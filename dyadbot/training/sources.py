@@ -13,7 +13,7 @@ motion lengths apart, wrong frame rate, a malformed clip.json) is skipped with o
 the folder one `CorpusSkipSummary` warning gives the count. No usable clip is an
 `InputError`. Audio features are computed per person (channel p, that person's words) and
 can be cached in a folder, keyed by the files' size and time and the FeatureConfig.
-Every clip carries a `ClipMarker` (`marker.py`): what its clip.json says about roles and
+Every clip carries a `ClipMarker` (`dyadbot.corpus.marker`): what its clip.json says about roles and
 parts (`dyadbot data` writes one), speaker-only for BEAT2 folders, `PLAIN` otherwise.
 """
 
@@ -37,15 +37,15 @@ from dyadbot.corpus import (
     iter_beat2,
     iter_clips,
 )
-from dyadbot.errors import InputError
-from dyadbot.motion import DyadMotion
-from dyadbot.training.marker import (
+from dyadbot.corpus.marker import (
     PLAIN,
     ClipMarker,
     ClipMarkerError,
     marker_for_roles,
     read_marker,
 )
+from dyadbot.errors import InputError
+from dyadbot.motion import DyadMotion
 
 
 @dataclass(frozen=True)

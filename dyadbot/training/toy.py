@@ -14,8 +14,8 @@ import numpy as np
 
 from dyadbot import smplx_layout as L
 from dyadbot.audio import extract_features
-from dyadbot.demo_motion import rest_pose
 from dyadbot.motion import DyadMotion
+from dyadbot.smplx_layout import rest_pose
 from dyadbot.training.sources import Clip
 
 SR = 16000

@@ -13,6 +13,7 @@ import torch
 
 from dyadbot.audio import FeatureConfig
 from dyadbot.errors import InputError
+from dyadbot.modelformat.parts import part_dim, stream
 from dyadbot.training import checkpoint as ck
 from dyadbot.training.config import TrainConfig
 from dyadbot.training.data import (
@@ -31,7 +32,6 @@ from dyadbot.training.data import (
 from dyadbot.training.ddp import unwrap
 from dyadbot.training.face import FaceRegressor
 from dyadbot.training.loop import LoopSettings, StepResult, TrainResult, TrainTask, train
-from dyadbot.training.parts import part_dim, stream
 from dyadbot.training.sources import Clip
 
 KIND = "face"

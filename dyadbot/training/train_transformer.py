@@ -8,7 +8,7 @@ features (normalised with statistics fitted on the training clips; the style enc
 the normalised mel columns). Windows are `block_size // 5` steps long and start every
 `HOP_STEPS` steps. Training runs on the shared loop (`loop.train`): seeded, resumable, DDP.
 
-A speaker-only clip (clip.json, `marker.py`) gives the same speaker windows of its one
+A speaker-only clip (clip.json, `dyadbot.corpus.marker`) gives the same speaker windows of its one
 person with no listener: its listener streams are *absent*, as is the face stream of a clip
 whose face is marked absent. Absent streams are fed as the model's absent token and masked
 out of the loss (`transformer.stream_loss`); the listener identity is 0 (unknown). A corpus
@@ -27,6 +27,7 @@ from torch.utils.data import Dataset, default_collate
 
 from dyadbot.audio import FeatureConfig, FeatureStats
 from dyadbot.errors import InputError
+from dyadbot.modelformat.parts import TOKEN_ORDER, stream
 from dyadbot.training import checkpoint as ck
 from dyadbot.training.config import TrainConfig
 from dyadbot.training.data import (
@@ -44,7 +45,6 @@ from dyadbot.training.data import (
 from dyadbot.training.ddp import unwrap
 from dyadbot.training.encoders import ConditionConfig
 from dyadbot.training.loop import LoopSettings, StepResult, TrainResult, TrainTask, train
-from dyadbot.training.parts import TOKEN_ORDER, stream
 from dyadbot.training.sources import Clip
 from dyadbot.training.train_vqvae import codebook_fingerprint
 from dyadbot.training.transformer import ChainConfig, ChainGenerator, stream_loss

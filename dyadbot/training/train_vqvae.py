@@ -13,6 +13,7 @@ import numpy as np
 import torch
 
 from dyadbot.errors import InputError
+from dyadbot.modelformat.parts import VQ_STREAMS, part_dim, part_layout, stream
 from dyadbot.training import checkpoint as ck
 from dyadbot.training.config import TrainConfig
 from dyadbot.training.data import (
@@ -23,7 +24,6 @@ from dyadbot.training.data import (
     stream_windows,
 )
 from dyadbot.training.loop import LoopSettings, StepResult, TrainResult, TrainTask, train
-from dyadbot.training.parts import VQ_STREAMS, part_dim, part_layout, stream
 from dyadbot.training.sources import Clip
 from dyadbot.training.vqvae import MotionVQVAE
 

@@ -28,8 +28,8 @@ from torch import nn
 from torch.nn import functional as F
 
 from dyadbot.errors import InputError
+from dyadbot.modelformat.parts import TOKEN_ORDER
 from dyadbot.training.encoders import ConditionConfig, Conditioner, StyleEncoder
-from dyadbot.training.parts import TOKEN_ORDER
 
 N_STREAMS = len(TOKEN_ORDER)
 SB, SH, LB, LH, LF = range(N_STREAMS)  # indices into TOKEN_ORDER

@@ -2,8 +2,8 @@
 
 A rotation matrix R (…,3,3) becomes (…,6) = (R[:,0], R[:,1]) = (r00, r10, r20, r01, r11, r21);
 the way back is Gram-Schmidt on those two columns plus their cross product, so any 6 numbers
-map to a valid rotation. Numpy functions (used at run time) and torch functions (training)
-compute the same thing; the torch ones import torch only when called.
+map to a valid rotation. Numpy, for the runtime and the data pipeline (the trainers' losses
+work on these features directly).
 """
 
 from __future__ import annotations
@@ -13,8 +13,6 @@ from scipy.spatial.transform import Rotation
 
 _EPS = 1e-8
 
-
-# --- numpy -------------------------------------------------------------------------------
 
 def matrix_to_sixd(mat: np.ndarray) -> np.ndarray:
     """(…,3,3) rotation matrices → (…,6)."""
@@ -46,44 +44,3 @@ def sixd_to_rotvec(sixd: np.ndarray) -> np.ndarray:
     mats = sixd_to_matrix(sixd.reshape(-1, 6))
     # Gram-Schmidt made them orthonormal and right-handed: scipy need not re-orthogonalise
     return Rotation.from_matrix(mats, assume_valid=True).as_rotvec().reshape(*sixd.shape[:-1], 3)
-
-
-# --- torch -------------------------------------------------------------------------------
-
-def matrix_to_sixd_torch(mat):
-    """torch (…,3,3) → (…,6)."""
-    import torch
-
-    return torch.cat([mat[..., :, 0], mat[..., :, 1]], dim=-1)
-
-
-def sixd_to_matrix_torch(sixd):
-    """torch (…,6) → (…,3,3), differentiable Gram-Schmidt."""
-    import torch
-
-    a, b = sixd[..., :3], sixd[..., 3:]
-    x = a / a.norm(dim=-1, keepdim=True).clamp_min(_EPS)
-    b = b - (x * b).sum(dim=-1, keepdim=True) * x
-    y = b / b.norm(dim=-1, keepdim=True).clamp_min(_EPS)
-    z = torch.linalg.cross(x, y, dim=-1)
-    return torch.stack([x, y, z], dim=-1)
-
-
-def rotvec_to_matrix_torch(rotvec):
-    """torch (…,3) axis-angles → (…,3,3) by Rodrigues' formula (safe at zero angle)."""
-    import torch
-
-    angle = rotvec.norm(dim=-1, keepdim=True)
-    axis = rotvec / angle.clamp_min(_EPS)
-    kx, ky, kz = axis.unbind(-1)
-    zero = torch.zeros_like(kx)
-    k = torch.stack([zero, -kz, ky, kz, zero, -kx, -ky, kx, zero], dim=-1)
-    k = k.reshape(*rotvec.shape[:-1], 3, 3)
-    s, c = torch.sin(angle)[..., None], torch.cos(angle)[..., None]
-    eye = torch.eye(3, dtype=rotvec.dtype, device=rotvec.device).expand_as(k)
-    return eye + s * k + (1 - c) * (k @ k)
-
-
-def rotvec_to_sixd_torch(rotvec):
-    """torch (…,3) → (…,6)."""
-    return matrix_to_sixd_torch(rotvec_to_matrix_torch(rotvec))

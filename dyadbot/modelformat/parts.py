@@ -21,7 +21,7 @@ import numpy as np
 
 from dyadbot import smplx_layout as L
 from dyadbot.errors import InputError
-from dyadbot.training.rotation6d import rotvec_to_sixd, sixd_to_rotvec
+from dyadbot.modelformat.rotation6d import rotvec_to_sixd, sixd_to_rotvec
 
 PART_JOINTS: dict[str, tuple[int, ...]] = {"body": L.UPPER_BODY, "hands": L.HANDS, "face": L.JAW}
 PARTS = tuple(PART_JOINTS)

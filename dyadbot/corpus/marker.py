@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from dyadbot.errors import InputError
-from dyadbot.training.parts import PARTS, Stream
+from dyadbot.modelformat.parts import PARTS, Stream
 
 MARKER_FILE = "clip.json"
 ROLE_PEOPLE = {"dyad": 2, "speaker": 1}  # clip.json role → people the motion must hold
