@@ -265,17 +265,20 @@ def test_a_servo_with_a_standing_alarm_is_refused(dxl_traj, capsys):
     assert "servo 4 (head_roll) of desk-dxl reports overload from before" in _one_error_line(capsys)
 
 
-def test_play_on_ports_takes_replay_arguments():
-    """`dyadbot replay ... --port` hands its own argparse namespace to play_on_ports."""
+def test_play_options_from_replay_arguments_keep_the_control_rate():
+    """`dyadbot replay ... --port` builds PlayOptions from its own arguments: its --rate is
+    the trajectory's, so the buses keep their 100 Hz control rate."""
     import argparse
 
-    from dyadbot.cli.bus_commands import play_on_ports
+    from dyadbot.cli.hardware import play_on_ports, play_options
 
     traj = gentle_trajectory(robots(), seconds=0.4)
     args = argparse.Namespace(rate="30", force=False, json=False, quiet=True)  # replay's --rate is the trajectory's
+    options = play_options(args)
+    assert options.settings.rate_hz == 100.0 and options.status is False
     with emulators(robots()) as emus:
         specs = [f"{n}={e.path}" for n, e in emus.items()]
-        assert play_on_ports(traj, specs, args) == 0
+        assert play_on_ports(traj, specs, options) == 0
         for name, emu in emus.items():
             assert len(goal_ticks(emu, load_robot(name))) > 40  # 100 Hz control, not 30
             assert not any(torque_states(emu).values())

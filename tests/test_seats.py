@@ -10,7 +10,7 @@ from bus_fixtures import emulators, gentle_trajectory
 from dyadbot.bus.errors import BusError, TrajectoryMismatchError
 from dyadbot.bus.play import PlayOptions, play_trajectory
 from dyadbot.bus.streamer import StreamSettings
-from dyadbot.cli.bus_commands import parse_ports
+from dyadbot.cli.hardware import parse_ports
 from dyadbot.robot import load_robot
 from dyadbot.seats import seat_keys, seat_of, split_key
 from dyadbot.trajectory import Trajectory

@@ -4,11 +4,34 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 from dyadbot.atomic import check_writable
 from dyadbot.errors import InputError
 from dyadbot.robot import RobotDescription, load_robot
+
+
+def number(value, flag: str, lo: float = -math.inf, hi: float = math.inf) -> float:
+    """A command-line number: finite and within [lo, hi], else one line (InputError)."""
+    try:
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{flag} must be a number, got {value!r}") from None
+    if not math.isfinite(x):
+        raise InputError(f"{flag} must be a finite number, got {value!r}")
+    if not lo <= x <= hi:
+        raise InputError(f"{flag} {x:g} is outside {lo:g}..{hi:g}")
+    return x
+
+
+def whole_number(value, flag: str) -> int:
+    """A command-line whole number, else one line (InputError)."""
+    try:
+        return int(value)
+    except (TypeError, ValueError):
+        raise InputError(f"{flag} must be a whole number, got {value!r}") from None
+
 
 MAX_VIDEO_FPS = 120.0
 # the video views of `sim.render` (VIEWS, DEFAULT_VIEW), named here so that building the
@@ -143,16 +166,3 @@ def render_outputs(traj, video: Path | None, plot: Path | None, motion=None, fps
 
         plot_trajectory(traj, plot, robots=robots)
         print(f"wrote {plot}")
-
-
-def finish_on_hardware(traj, report, args, robots=None) -> int:
-    """After a check: stream to the `--port`s if any (only when the check passed, or with
-    --force), and return the command's exit code (0 pass, 1 check failed)."""
-    if getattr(args, "port", None):
-        if not report.passed and not getattr(args, "force", False):
-            raise InputError("the MuJoCo check failed (see above); refusing to drive hardware. "
-                             "Fix the motion or pass --force if you are sure")
-        from dyadbot.cli.bus_commands import play_on_ports
-
-        return play_on_ports(traj, args.port, args, robots)
-    return 0 if report.passed else 1

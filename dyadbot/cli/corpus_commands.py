@@ -9,25 +9,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from dyadbot.cli.common import command
+from dyadbot.cli.common import command, number, whole_number
 from dyadbot.errors import InputError
-
-
-def _number(value: str, flag: str) -> float:
-    try:
-        x = float(value)
-    except ValueError:
-        raise InputError(f"{flag} must be a number, got {value!r}") from None
-    if not math.isfinite(x):
-        raise InputError(f"{flag} must be a finite number, got {value!r}")
-    return x
-
-
-def _integer(value: str, flag: str) -> int:
-    try:
-        return int(value)
-    except ValueError:
-        raise InputError(f"{flag} must be a whole number, got {value!r}") from None
 
 
 def cmd_synth(args) -> int:
@@ -35,9 +18,9 @@ def cmd_synth(args) -> int:
     from dyadbot.corpus.writer import CorpusSpec, synth_corpus
 
     output_dir(args.output, "corpus folder")
-    spec = CorpusSpec(Path(args.output), _number(args.hours, "--hours"), _integer(args.seed, "--seed"),
-                      _number(args.clip_seconds, "--clip-seconds"), _integer(args.jobs, "--jobs"),
-                      _integer(args.identities, "--identities"))
+    spec = CorpusSpec(Path(args.output), number(args.hours, "--hours"), whole_number(args.seed, "--seed"),
+                      number(args.clip_seconds, "--clip-seconds"), whole_number(args.jobs, "--jobs"),
+                      whole_number(args.identities, "--identities"))
     t0 = time.perf_counter()
     info = synth_corpus(spec, progress=not args.quiet)
     wall = time.perf_counter() - t0

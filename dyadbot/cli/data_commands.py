@@ -6,31 +6,16 @@ import time
 import warnings
 from pathlib import Path
 
-from dyadbot.cli.common import command, output_dir
-from dyadbot.errors import InputError
-
-
-def _number(value: str, flag: str) -> float:
-    try:
-        return float(value)
-    except ValueError:
-        raise InputError(f"{flag} must be a number, got {value!r}") from None
-
-
-def _jobs(value: str) -> int:
-    try:
-        return int(value)
-    except ValueError:
-        raise InputError(f"--jobs must be a whole number, got {value!r}") from None
+from dyadbot.cli.common import command, number, output_dir, whole_number
 
 
 def _spec(args):
     from dyadbot.data.spec import ConvertSpec, check_spec
 
     output_dir(args.output, "-o")
-    spec = ConvertSpec(tuple(Path(s) for s in args.sources), Path(args.output), _jobs(args.jobs),
-                       _number(args.min_seconds, "--min-seconds"), _number(args.max_gap, "--max-gap"),
-                       _number(args.max_clip_seconds, "--max-clip-seconds"),
+    spec = ConvertSpec(tuple(Path(s) for s in args.sources), Path(args.output), whole_number(args.jobs, "--jobs"),
+                       number(args.min_seconds, "--min-seconds"), number(args.max_gap, "--max-gap"),
+                       number(args.max_clip_seconds, "--max-clip-seconds"),
                        centre_head=not getattr(args, "keep_head_offset", False),
                        smplx_model=Path(args.smplx_model) if getattr(args, "smplx_model", None) else None,
                        progress=not args.quiet)

@@ -7,10 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from dyadbot.cli.bus_commands import PORT_HELP
 from dyadbot.cli.common import (
     command,
-    finish_on_hardware,
     output_dir,
     output_path,
     rate_arg,
@@ -20,6 +18,7 @@ from dyadbot.cli.common import (
     size_arg,
     video_view_arg,
 )
+from dyadbot.cli.hardware import PORT_HELP, finish_on_hardware
 from dyadbot.errors import InputError
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "default"
@@ -120,7 +119,7 @@ def cmd_run(args) -> int:
         raise InputError("--robots needs two robots, one per person")
     rate = rate_arg(args.rate)
     if args.port:  # a wrong port or an absent daemon is bad input: say so before generating
-        from dyadbot.cli.bus_commands import parse_ports, require_port
+        from dyadbot.cli.hardware import parse_ports, require_port
 
         for where in parse_ports(args.port, tuple(r.name for r in robots)).values():
             require_port(where)

@@ -11,12 +11,11 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from dyadbot.cli.bus_commands import PORT_HELP
-from dyadbot.cli.common import command, robots_arg
+from dyadbot.cli.common import command, number, robots_arg
+from dyadbot.cli.hardware import EXIT_FAULT, PORT_HELP
 from dyadbot.errors import InputError
 
 DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "default"
-EXIT_FAULT = 1
 
 
 def cmd_devices(args) -> int:
@@ -35,16 +34,6 @@ def cmd_devices(args) -> int:
     return 0
 
 
-def _number(value, what: str, lo: float, hi: float) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{what} must be a number, got {value!r}") from None
-    if not lo <= x <= hi:
-        raise InputError(f"{what} {x:g} is outside {lo:g}..{hi:g}")
-    return x
-
-
 def _channels(spec: str | None, n_devices: int) -> list[int]:
     if spec is None:
         return [0] if n_devices == 2 else [0, 1]
@@ -58,7 +47,7 @@ def _channels(spec: str | None, n_devices: int) -> list[int]:
 
 
 def _source(args):
-    block_s = _number(args.block_ms, "--block-ms", 1, 100) / 1000.0
+    block_s = number(args.block_ms, "--block-ms", 1, 100) / 1000.0
     if bool(args.input_file) == bool(args.device):
         raise InputError("give one input: --input-file RECORDING (stereo: one person per channel), "
                          "or --device MIC (twice for two microphones; `dyadbot devices` lists them)")
@@ -81,7 +70,7 @@ def _source(args):
         people = list(zip(chosen, chans, strict=True))
     else:
         people = [(chosen[0], c) for c in chans]
-    sr = int(_number(args.samplerate, "--samplerate", 16000, 48000))
+    sr = int(number(args.samplerate, "--samplerate", 16000, 48000))
     return MicrophoneSource(people, sr=sr, block_s=block_s)
 
 
@@ -91,7 +80,7 @@ def cmd_live(args) -> int:
     from dyadbot.bus.errors import BusFault
     from dyadbot.bus.play import PlayOptions
     from dyadbot.bus.streamer import StreamSettings
-    from dyadbot.cli.bus_commands import fault_after_arg, parse_ports, print_outcome, require_port
+    from dyadbot.cli.hardware import fault_after_arg, parse_ports, print_outcome, require_port
     from dyadbot.generator import GenerationSettings, SamplingSettings, load_model
     from dyadbot.reachy.address import is_daemon_address
     from dyadbot.reachy.driver import DAEMON_RATE_HZ
@@ -119,9 +108,9 @@ def cmd_live(args) -> int:
         web = (args.web_host, _port(args.web_port))
         check_port(*web)
     daemons = any(is_daemon_address(p) for p in ports.values())
-    rate = _number(args.control_rate or (DAEMON_RATE_HZ if daemons else 100), "--control-rate", 20, 500)
-    delay = None if args.delay_ms is None else _number(args.delay_ms, "--delay-ms", 50, 5000) / 1000
-    duration = None if args.duration is None else _number(args.duration, "--duration", 0.5, 86400)
+    rate = number(args.control_rate or (DAEMON_RATE_HZ if daemons else 100), "--control-rate", 20, 500)
+    delay = None if args.delay_ms is None else number(args.delay_ms, "--delay-ms", 50, 5000) / 1000
+    duration = None if args.duration is None else number(args.duration, "--duration", 0.5, 86400)
     telemetry = args.telemetry
     if telemetry and not (Path(telemetry).parent if str(Path(telemetry).parent) else Path(".")).is_dir():
         raise InputError(f"--telemetry {telemetry}: folder {Path(telemetry).parent} does not exist")
@@ -129,8 +118,8 @@ def cmd_live(args) -> int:
     if not args.model and not (DEFAULT_MODEL / "manifest.json").is_file():
         raise InputError(f"no default model is shipped ({DEFAULT_MODEL} is missing); pass --model DIR "
                          "(docs/training.md)")
-    temperature = _number(args.temperature, "--temperature", 0, 100)
-    top_k = int(_number(args.top_k, "--top-k", 0, 1_000_000))
+    temperature = number(args.temperature, "--temperature", 0, 100)
+    top_k = int(number(args.top_k, "--top-k", 0, 1_000_000))
     settings = GenerationSettings(SamplingSettings(temperature, top_k, int(args.seed)))
     source = _source(args)
     model = load_model(model_dir)

@@ -8,25 +8,27 @@ Each command module exposes `register(subparsers)`, which adds its sub-commands 
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import warnings
 
 from dyadbot import __version__
+from dyadbot.cli import (
+    bus_commands,
+    corpus_commands,
+    data_commands,
+    evaluate_commands,
+    generate_commands,
+    live_commands,
+    replay_commands,
+    train_commands,
+    view_commands,
+)
 from dyadbot.errors import InputError
 
-# Modules that contribute sub-commands, in the order they appear in `dyadbot --help`.
-COMMAND_MODULES = (
-    "dyadbot.cli.replay_commands",
-    "dyadbot.cli.view_commands",
-    "dyadbot.cli.bus_commands",
-    "dyadbot.cli.corpus_commands",
-    "dyadbot.cli.data_commands",
-    "dyadbot.cli.train_commands",
-    "dyadbot.cli.generate_commands",
-    "dyadbot.cli.evaluate_commands",
-    "dyadbot.cli.live_commands",
-)
+# Modules that contribute sub-commands, in the order they appear in `dyadbot --help`. Each
+# imports only what building its parser needs; the work is imported when a command runs.
+COMMAND_MODULES = (replay_commands, view_commands, bus_commands, corpus_commands, data_commands,
+                   train_commands, generate_commands, evaluate_commands, live_commands)
 
 EXIT_INPUT = 2
 EXIT_INTERRUPTED = 130
@@ -48,13 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"dyadbot {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as e:
-            if e.name == name:  # that part of dyadbot is not built yet
-                continue
-            raise
+    for module in COMMAND_MODULES:
         module.register(sub)
     return parser
 

@@ -5,10 +5,8 @@ from __future__ import annotations
 import json
 import sys
 
-from dyadbot.cli.bus_commands import PORT_HELP
 from dyadbot.cli.common import (
     command,
-    finish_on_hardware,
     load_trajectory,
     output_path,
     rate_arg,
@@ -22,6 +20,7 @@ from dyadbot.cli.common import (
     video_fps_arg,
     video_view_arg,
 )
+from dyadbot.cli.hardware import PORT_HELP, finish_on_hardware
 from dyadbot.errors import InputError
 
 DEFAULT_ROBOTS = "desk-dxl,desk-sts"
@@ -145,7 +144,7 @@ def cmd_replay(args) -> int:
     size = size_arg(args.size)
     robots = robots_arg(args.robots)
     if args.port:  # a wrong port is bad input: say so before any long work
-        from dyadbot.cli.bus_commands import parse_ports, require_port
+        from dyadbot.cli.hardware import parse_ports, require_port
 
         for path in parse_ports(args.port, tuple(r.name for r in robots)).values():
             require_port(path)
