@@ -26,8 +26,14 @@ def plot_trajectory(traj: Trajectory, out_png: str | os.PathLike,
     t = traj.times - traj.times[0]
     rows = max(len(mt.robot.joints) for mt in matched)
     cols = len(matched)
-    fig = Figure(figsize=(6.5 * cols, 1.35 * rows + 0.6), dpi=100, layout="constrained")
+    height = 1.35 * rows + 0.6
+    fig = Figure(figsize=(6.5 * cols, height), dpi=100)
     FigureCanvasAgg(fig)  # Agg canvas: no GUI backend, no pyplot global state
+    # fixed margins in inches: matplotlib's constrained layout took ~3 s of the demo on this
+    # grid of 20-odd rows and gave the same picture
+    fig.subplots_adjust(left=0.55 / (6.5 * cols), right=1 - 0.15 / (6.5 * cols),
+                        top=1 - 0.75 / height, bottom=0.45 / height, wspace=0.12,
+                        hspace=0.55)
     axes = np.atleast_2d(fig.subplots(rows, cols, sharex=True, squeeze=False))
     for c, mt in enumerate(matched):
         for r in range(rows):
