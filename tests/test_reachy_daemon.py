@@ -76,6 +76,26 @@ class Sampler:
         self.thread.join(5)
 
 
+class Watcher:
+    """What a watcher of `dyadbot live` sees (the `--web` page's inputs): every robot's
+    commanded and present servo angles, about every 50 ms while the robots run."""
+
+    def __init__(self):
+        self.samples: list[tuple[dict, dict]] = []  # (positions(), present())
+
+    def __call__(self, buses) -> None:
+        def run():
+            while buses.alive():
+                self.samples.append((buses.positions(), buses.present()))
+                time.sleep(0.05)
+        threading.Thread(target=run, daemon=True).start()
+
+    def pairs(self, key: str) -> tuple[np.ndarray, np.ndarray]:
+        """(N, J) commanded and present angles of `key` where both were reported."""
+        both = [(q[key], p[key].q) for q, p in self.samples if key in q and key in p]
+        return np.array([b[0] for b in both]), np.array([b[1] for b in both])
+
+
 def _limits(robot):
     kin = robot.kinematics
     ant = [robot.joints[robot.joint_names.index(n)] for n in ("right_antenna", "left_antenna")]
@@ -408,10 +428,12 @@ def test_live_drives_two_reachy_minis_through_their_daemons(pair, robot):
     from dyadbot.live.loop import run_live
 
     audio = conversation(4.0, [(0, 0.2, 2.0), (1, 2.1, 3.8)])
+    watcher = Watcher()
     with Sampler(pair) as sampler:
         report = run_live(FileSource(samples=audio, sr=SR), load_model(MODEL), [robot, robot],
                           {KEYS[0]: pair[0].address, KEYS[1]: pair[1].address},
-                          options=fast_live(rate_hz=50.0, delay_s=0.8))  # room for a busy machine
+                          options=fast_live(rate_hz=50.0, delay_s=0.8,  # room for a busy machine
+                                            on_started=watcher))
     assert report.exit_code == 0 and report.ended, (report.fault, report.audio_error)
     assert set(report.robots) == set(KEYS)
     lower, upper, *_ = _limits(robot)
@@ -428,6 +450,15 @@ def test_live_drives_two_reachy_minis_through_their_daemons(pair, robot):
         first = inside.index(True)  # the start move brought it in from the sleep pose ...
         assert all(inside[first:])  # ... and it stayed within the limits from then on
         assert np.ptp(np.array(states[first:]), axis=0).max() > 0.01  # it moved with the voices
+        # what the live page is given: the daemon's pushed joint positions beside the command,
+        # the same where the command stood still over the two samples before (0.1 s)
+        q, present = watcher.pairs(key)
+        assert len(q) >= 10, len(q)
+        step = np.abs(np.diff(q, axis=0)) < 0.005
+        still = step[1:] & step[:-1]
+        assert not np.array_equal(present, q)  # pushed by the daemon, not the command copied
+        assert still.sum() >= 20, still.sum()
+        assert np.abs(present[2:] - q[2:])[still].max() < 0.03
 
 
 def test_replay_drives_two_reachy_minis_through_their_daemons(pair, tmp_path, capsys):

@@ -305,3 +305,107 @@ def test_the_live_panel_says_the_latency_split_and_which_robots_are_idle():
     assert "desk-dxl: moving, 100 Hz" in text and "idle gap" not in text.split("desk-sts")[0]
     assert "desk-sts: **IDLE**, 100 Hz, 2 idle gap(s)" in text
     assert telemetry_markdown({"robots": {}}) == "latency: no window sent yet"
+
+
+@needs_viser
+def test_live_web_keeps_the_present_positions_beside_the_commanded(monkeypatch):
+    """A live run on the byte-level emulator with the page on: the page's model receives the
+    servos' present positions (what the bus process read back), close to the commanded ones
+    wherever the command stood still long enough for the emulated servos to catch up, and
+    each joint's chart has a present series next to the commanded one."""
+    from bus_fixtures import emulators, robots
+    from live_helpers import MODEL, SR, conversation, fast_live
+
+    from dyadbot.generator import load_model
+    from dyadbot.live.file_source import FileSource
+    from dyadbot.live.loop import run_live
+    from dyadbot.view import live as live_view
+
+    views = []
+    opened = live_view.LiveWebView.open.__func__
+
+    def keep(cls, *args, **kwargs):
+        views.append(opened(cls, *args, **kwargs))
+        return views[-1]
+    monkeypatch.setattr(live_view.LiveWebView, "open", classmethod(keep))
+    rs = robots()
+    with emulators(rs) as emus:
+        report = run_live(FileSource(samples=conversation(4.0, [(0, 0.2, 3.8)]), sr=SR), load_model(MODEL), rs,
+                          {n: e.path for n, e in emus.items()}, options=fast_live(web=("127.0.0.1", 0)))
+    assert report.exit_code == 0 and report.ended, (report.fault, report.audio_error)
+    (view,) = views
+    q = np.array([h[1] for h in view.history])
+    present = np.array([h[2] for h in view.history])
+    measured = ~np.isnan(present)
+    assert measured.any(axis=1).sum() >= 10, "the page got (almost) no present positions"
+    assert not np.array_equal(present[measured], q[measured])  # read back (whole ticks), not the command
+    # where the command stood still over the two samples before (0.1 s), the servo is there
+    still = np.zeros_like(measured)
+    step = np.abs(np.diff(q, axis=0)) < 0.005
+    still[2:] = step[1:] & step[:-1]
+    settled = measured & still
+    assert settled.sum() >= 20, settled.sum()
+    assert np.abs(present - q)[settled].max() < 0.03
+    # the selected robot's charts: commanded and present, then the limits and the dot
+    chart = view._curves.handles[0]
+    assert [s["label"] for s in chart.series] == ["t (s)", "commanded", "present", "lower", "upper", "now"]
+    assert len(chart.data) == 6 and np.isfinite(chart.data[2]).any()
+
+
+def test_the_live_panel_says_when_no_present_position_was_measured():
+    from dyadbot.view.live import PRESENT_STALE_S, present_note
+
+    assert "orange: present (measured)" in present_note(0.01)
+    assert "none measured yet" in present_note(None)
+    assert "none measured for 0.5 s" in present_note(0.5) and PRESENT_STALE_S < 0.5
+
+
+@needs_viser
+def test_the_live_page_draws_no_present_position_from_an_old_read():
+    """A read older than PRESENT_STALE_S when it was reported (the servos' reads failed
+    since) is a gap in the present series, not the old value again; a robot with no report
+    is a gap too; the 3D robots stay posed from the commanded positions."""
+    from dyadbot.bus.present import PresentPositions
+    from dyadbot.robot import load_robot
+    from dyadbot.view.live import PRESENT_STALE_S, SAMPLE_HZ, LiveWebView
+    from dyadbot.view.server import ServeOptions
+
+    rs = [load_robot("desk-dxl"), load_robot("desk-sts")]
+    view = LiveWebView(rs, ServeOptions(host="127.0.0.1", port=0))
+    try:
+        q = {r.name: np.array([j.rest for j in r.joints]) + 0.05 for r in rs}
+        fresh = PresentPositions(q["desk-dxl"] - 0.01, 0.0)
+        view.show(q, 0, {"desk-dxl": fresh})
+        old = PresentPositions(q["desk-dxl"] - 0.01, PRESENT_STALE_S + 0.05)
+        time.sleep(1.5 / SAMPLE_HZ)  # the page keeps a sample at most SAMPLE_HZ times a second
+        view.show(q, 1, {"desk-dxl": old})
+        n = len(rs[0].joints)
+        (_, q0, p0), (_, q1, p1) = view.history
+        np.testing.assert_allclose(p0[:n], fresh.q)
+        assert np.isnan(p0[n:]).all()  # desk-sts: nothing reported
+        assert np.isnan(p1).all()  # an old read is not drawn as new
+        np.testing.assert_allclose(q1, np.concatenate([q["desk-dxl"], q["desk-sts"]]))
+        assert view.present_age == {0: old.age_s}
+    finally:
+        view.close()
+
+
+def test_curves_carry_the_present_positions_with_their_gaps():
+    from dyadbot.robot import load_robot
+    from dyadbot.view.curves import CurveShapeError, series_data, series_styles
+
+    robot = load_robot("desk-sts")
+    n, j = 1000, len(robot.joints)
+    t = np.arange(n) * 0.01
+    q = np.zeros((n, j))
+    present = np.full((n, j), 0.01)
+    present[100:120] = np.nan  # reads failed: a gap
+    present[777, 1] = -1.0  # a one-sample dip that only the present series shows
+    curves = joint_curves(t, q, robot, present=present)
+    assert np.isclose(curves[1].t, t[777]).any() and np.nanmin(curves[1].present) == -1.0
+    assert np.isnan(curves[0].present).any() and not curves[0].outside
+    data, styles = series_data(curves[0], 1.0), series_styles(curves[0])
+    assert len(data) == len(styles) == 6 and styles[2]["label"] == "present"
+    assert len(series_data(joint_curves(t, q, robot)[0], 1.0)) == 5  # a file: commanded only
+    with pytest.raises(CurveShapeError, match="one present row"):
+        joint_curves(t, q, robot, present=present[:-1])

@@ -195,8 +195,9 @@ def test_the_standalone_export_opens_without_a_server(run_folder, browser, tmp_p
 
 def test_live_web_shows_the_commanded_robots_and_who_speaks(browser, tmp_path):
     """`dyadbot live --web` on emulated buses: the page shows the robots moving at their
-    commanded positions and says who speaks as the turn changes; Ctrl-C ends the run (exit
-    130) and the page's port with it."""
+    commanded positions and says who speaks as the turn changes, and its joint curves have
+    the servos' present positions; Ctrl-C ends the run (exit 130) and the page's port with
+    it."""
     import os
     import signal
     import subprocess
@@ -244,6 +245,8 @@ def test_live_web_shows_the_commanded_robots_and_who_speaks(browser, tmp_path):
         later = _canvas(browser, _drawn(browser))
         assert _changed(first, later).sum() > 100, "the robots did not move"
         assert browser.evaluate("document.querySelectorAll('.uplot').length") > 0
+        # the curves' note says the present positions are there (fresh reads came)
+        browser.wait_for("document.body.innerText.includes('orange: present (measured)')", timeout=60, poll=0.2)
         # the latency split and each robot's state, from the loop's telemetry (once a second)
         browser.wait_for("document.body.innerText.includes('latency p50')", timeout=60, poll=0.2)
         assert proc.poll() is None, "the live run ended early: " + "".join(err)

@@ -25,6 +25,7 @@ from dyadbot.bus.client import BusClient
 from dyadbot.bus.errors import BusError
 from dyadbot.bus.feed import FeedEvent
 from dyadbot.bus.play import PlayOptions
+from dyadbot.bus.present import PresentPositions, from_status
 from dyadbot.bus.session import FeedPlan, SessionSpec
 from dyadbot.bus.stop import HOLD
 from dyadbot.bus.streamer import RobotResult
@@ -157,6 +158,13 @@ class LiveBuses:
         """The latest commanded position of every robot (for the viewer)."""
         status = self.client.status or {}
         return {n: np.array(v["q"]) for n, v in status.items()}
+
+    def present(self) -> dict[str, PresentPositions]:
+        """The present positions of every robot's last good read, with their age when the bus
+        process last reported (robots with no read yet are left out; for the viewer)."""
+        status = self.client.status or {}
+        out = {n: from_status(v) for n, v in status.items()}
+        return {n: p for n, p in out.items() if p is not None}
 
     def recent(self) -> dict[str, dict]:
         """Per robot: rate, jitter, ... over the last second, as last reported."""

@@ -12,6 +12,10 @@ two talk over one socket, pickled messages in multiprocessing's framing:
   {robot: ...}) · ("events", [...]) · ("answered", [...]) · ("done", results, feeds,
   warnings, SessionState)
 
+A robot's status holds its commanded position `q` and the present positions of its last good
+read, `present` (rad; None before the first) and `present_age_s` (how long before the status
+it was read: it grows while reads fail; `dyadbot.bus.present`).
+
 The owner is taken as gone when the socket reaches EOF (it died, however it died), when this
 process's parent changes (it was re-parented), or — while the servos are armed — when
 nothing, not even its heartbeat (every 0.1 s), has come for HEARTBEAT_TIMEOUT_S. Then every
@@ -34,6 +38,7 @@ from multiprocessing.connection import Connection, wait
 
 from dyadbot.bus import portlock
 from dyadbot.bus.feed import GoalFeed
+from dyadbot.bus.present import status_fields
 from dyadbot.bus.session import BusSession
 from dyadbot.bus.stop import HOLD
 from dyadbot.bus.timerslack import request_realtime
@@ -238,7 +243,7 @@ class BusServer:
         now = time.monotonic()
         if self.status_every and now >= self.next_status:
             self.next_status = now + self.status_every
-            self._send(("status", now - s.t0, {st.name: self._status(st) for st in s.streamers}))
+            self._send(("status", now - s.t0, {st.name: self._status(st, now) for st in s.streamers}))
         if self.telemetry_every and now >= self.next_telemetry + self.telemetry_every:
             self.next_telemetry = now
             out = {}
@@ -247,9 +252,13 @@ class BusServer:
                 self.telemetry_first[st.name] = len(st.stats.starts)
             self._send(("telemetry", now - s.t0, out))
 
-    def _status(self, st) -> dict:
+    def _status(self, st, now: float) -> dict:
+        """One robot's status: the last second's figures, the commanded position `q`, and the
+        present positions of the control loop's last good read with their age at `now`
+        (`dyadbot.bus.present`: what the tick read anyway, no extra bus traffic)."""
         recent = st.stats.window(max(0, len(st.stats.starts) - int(round(1.0 / st.settings.dt))))
-        out = {"recent": recent, "q": st.limiter.q.tolist(), "counters": st.bus.counters.as_dict()}
+        out = {"recent": recent, "q": st.limiter.q.tolist(), "counters": st.bus.counters.as_dict(),
+               **status_fields(st.last_read, st.jm.to_radians, now)}
         feed = self._feed(st.name)
         if feed is not None:
             out.update(feed=feed.stats.as_dict(), depth=feed.depth, starving=feed.starving)

@@ -24,6 +24,7 @@ from dyadbot.bus.clock import DeadlineClock
 from dyadbot.bus.connect import RobotBus
 from dyadbot.bus.errors import BusError, BusFault, BusLost
 from dyadbot.bus.limiter import Limiter
+from dyadbot.bus.present import PresentRead
 from dyadbot.bus.profile import min_jerk, min_jerk_duration
 from dyadbot.bus.stop import HOLD, REST, StopControl
 from dyadbot.bus.telemetry import TickStats
@@ -124,6 +125,7 @@ class RobotStreamer:
         self.limiter = Limiter(self.jm.lower, self.jm.upper, self.jm.vmax, self.jm.amax, settings.dt,
                                settings.max_step)
         self.present_ticks: dict[int, int] = {}
+        self.last_read: PresentRead | None = None  # the run's last good read (the status shows it)
         self.total_s = 0.0
         self._lost = False
         self._last_cmd: list[float] | None = None
@@ -399,7 +401,9 @@ class RobotStreamer:
                 r = None if values is None else dict(zip(ids, values, strict=True))
                 errors = link.errors
             if r is not None:
+                now = time.monotonic()
                 self.present_ticks = r
+                self.last_read = PresentRead(k, now, r)
                 if any(errors.values()):
                     self._flagged = [i for i, e in errors.items() if bus.vendor.describe_alarm(e, None)]
                 if self._last_cmd is not None:
@@ -407,7 +411,7 @@ class RobotStreamer:
                               for i, (z, d, sc), c in zip(ids, self._tick_conv, self._last_cmd.tolist(), strict=True)]
                     self.stats.errors.append(max(errors))
                     if self.tracking is not None and self._off_track is None:
-                        j = self.tracking.check(errors, time.monotonic())
+                        j = self.tracking.check(errors, now)
                         if j is not None:
                             self._off_track = (j, errors[j])
                 return True

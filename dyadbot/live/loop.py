@@ -383,7 +383,7 @@ def run_live(source, model: GeneratorModel, robots: list[RobotDescription], port
                 if web is not None:
                     q = buses.positions()
                     if q:
-                        web.show(q, compute.speaker if compute.frames else None)
+                        web.show(q, compute.speaker if compute.frames else None, buses.present())
                 if now >= next_report:
                     next_report = now + opts.telemetry_every_s
                     report.rss_mb.append((round(now - t_start, 2), round(_rss_mb(), 1)))

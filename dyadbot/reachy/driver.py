@@ -354,6 +354,15 @@ class DaemonRobot:
         """The stage's joints and the antennas (MJCF sign) of the last target sent."""
         return self._commands[-1] if self._commands else None
 
+    @property
+    def present(self) -> tuple[np.ndarray, np.ndarray, float] | None:
+        """The stage's joints, the antennas (MJCF sign) and when they came (time.monotonic()),
+        as the daemon last pushed them on its stream; None before the first push."""
+        pushed = self.stream.pushed if self.stream is not None else None
+        if pushed is None:
+            return None
+        return pushed.head_joints, -pushed.antennas, pushed.at
+
     def counters(self) -> dict:
         st = self.stream
         if st is None:

@@ -21,6 +21,7 @@ import numpy as np
 from dyadbot.bus.feed import GoalFeed
 from dyadbot.bus.live_play import RemoteFeed
 from dyadbot.bus.play import PlayOptions
+from dyadbot.bus.present import PresentPositions
 from dyadbot.bus.stop import HOLD
 from dyadbot.bus.streamer import RobotResult
 from dyadbot.reachy.session import DaemonSession
@@ -134,6 +135,17 @@ class DaemonRobots:
         for key, r in self.session.robots.items():
             if r.commanded is not None:
                 out[key] = self.layouts[key].joints(*r.commanded)
+        return out
+
+    def present(self) -> dict[str, PresentPositions]:
+        """The servo angles each daemon last pushed (its joint positions, read back from the
+        motors), with their age now; robots whose daemon pushed nothing yet are left out."""
+        out, now = {}, time.monotonic()
+        for key, r in self.session.robots.items():
+            pushed = r.present
+            if pushed is not None:
+                head, antennas, at = pushed
+                out[key] = PresentPositions(self.layouts[key].joints(head, antennas), max(0.0, now - at))
         return out
 
     def recent(self) -> dict[str, dict]:

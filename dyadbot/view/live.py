@@ -1,13 +1,18 @@
-"""The page of `dyadbot live --web`: the robots at their commanded positions as they happen.
+"""The page of `dyadbot live --web`: the robots' commanded and present positions as they happen.
 
 The same scene and panel pieces as `dyadbot view` (the robots as the MuJoCo scene's
 geometry, `stage.RobotNodes`; the camera presets; joint curves against limits), fed by the
-live loop instead of a timeline: `show(positions, speaker)` takes the latest commanded
-position of each robot (`LiveBuses.positions()`, what the bus process last sent) and who
-speaks (the live generator's speaker), poses the scene, labels the robots "speaking" or
-"listening", and keeps the last `HISTORY_S` seconds of every joint for the curves, which
-are redrawn `CURVE_HZ` times a second. There is no sound and no timeline: it is live.
-Nothing moves the robots from the page; it only looks.
+live loop instead of a timeline: `show(positions, speaker, present)` takes the latest
+commanded position of each robot (`LiveBuses.positions()`, what the bus process last sent),
+who speaks (the live generator's speaker) and the present positions the control loops last
+read back from the servos (`LiveBuses.present()`, or what a Reachy Mini daemon pushed), poses
+the scene from the commanded positions, labels the robots "speaking" or "listening", and
+keeps the last `HISTORY_S` seconds of every joint, commanded and present, for the curves,
+which are redrawn `CURVE_HZ` times a second. A present read older than `PRESENT_STALE_S`
+when it was reported is not drawn (a gap in the curve, and the panel says so): the servos
+were not read meanwhile, and the page does not repeat an old read as if it were new. There
+is no sound and no timeline: it is live. Nothing moves the robots from the page; it only
+looks.
 """
 
 from __future__ import annotations
@@ -18,6 +23,7 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
+from dyadbot.bus.present import PresentPositions
 from dyadbot.seats import seat_keys
 from dyadbot.view.server import ServeOptions, check_port
 
@@ -25,6 +31,7 @@ HISTORY_S = 10.0  # s of commanded positions the curves show
 CURVE_HZ = 2.0
 POSE_HZ = 20.0  # the scene is posed at most this often (the live loop calls show() ~33 Hz)
 SAMPLE_HZ = 20.0  # history samples kept per second
+PRESENT_STALE_S = 0.1  # s: a present read older than this when reported is not drawn
 
 
 class LiveWebView:
@@ -55,6 +62,8 @@ class LiveWebView:
             seats = self.nodes.scene.seats
             self.seats = dict(zip(seat_keys([s.robot.name for s in seats]), seats, strict=True))
             self.q = self.nodes.rest.copy()
+            self.present = np.full(len(self.q), np.nan)  # NaN: no fresh measurement
+            self.present_age: dict[int, float] = {}  # seat → age of its last present read
             self.offsets = np.cumsum([0] + [len(r.joints) for r in robots])
             self.presets = presets(self.nodes.scene, self.nodes.data, people=False)
             first = self.presets[0]
@@ -64,7 +73,8 @@ class LiveWebView:
         except BaseException:
             self.server.stop()
             raise
-        self.history: deque[tuple[float, np.ndarray]] = deque(maxlen=int(HISTORY_S * SAMPLE_HZ))
+        # (s since the page started, commanded, present; every robot's joints side by side)
+        self.history: deque[tuple[float, np.ndarray, np.ndarray]] = deque(maxlen=int(HISTORY_S * SAMPLE_HZ))
         self._t0 = time.monotonic()
         self._last_sample = self._last_curves = self._last_pose = 0.0
         self._speaker: int | None = None
@@ -74,7 +84,7 @@ class LiveWebView:
     def open(cls, robots, options: ServeOptions, note: Callable[[str], None]) -> LiveWebView:
         """Start the page and say where it is (one note line)."""
         view = cls(robots, options)
-        note(f"--web: {view.url} shows the robots' commanded positions and who speaks")
+        note(f"--web: {view.url} shows the robots' commanded and present positions and who speaks")
         return view
 
     def _build_panel(self, robots, people) -> None:
@@ -101,6 +111,7 @@ class LiveWebView:
         with gui.add_folder("Joint curves (last 10 s)"):
             names = tuple(f"{people[i]}: {r.name}" for i, r in enumerate(robots))
             self.curve_robot = gui.add_dropdown("robot", names, initial_value=names[0])
+            self.curve_note = gui.add_markdown(present_note(None))
             self.curve_box = gui.add_folder("joints", expand_by_default=True)
         self._curve_names = names
         self._curves = None
@@ -124,9 +135,11 @@ class LiveWebView:
         """Always: closing a browser tab does not stop the robots (Ctrl-C does)."""
         return True
 
-    def show(self, positions: Mapping[str, np.ndarray], speaker: int | None = None) -> None:
-        """Pose the robots at their latest commanded positions; label who speaks. At most
-        POSE_HZ times a second: it shares the live process with the generator."""
+    def show(self, positions: Mapping[str, np.ndarray], speaker: int | None = None,
+             present: Mapping[str, PresentPositions] | None = None) -> None:
+        """Pose the robots at their latest commanded positions; label who speaks; keep the
+        commanded and the `present` (measured) positions for the curves. At most POSE_HZ
+        times a second: it shares the live process with the generator."""
         now = time.monotonic()
         if now - self._last_pose < 1 / POSE_HZ and speaker == self._speaker:
             return
@@ -136,6 +149,7 @@ class LiveWebView:
             if seat is not None and q is not None and len(q) == len(seat.joint_names):
                 lo = self.offsets[seat.index]
                 self.q[lo:lo + len(q)] = q
+        self._take_present(present or {})
         with self.server.atomic():
             self.nodes.pose(self.q)
             if speaker != self._speaker:
@@ -145,21 +159,38 @@ class LiveWebView:
                                        else f"**{'AB'[speaker]}** speaking")
                 self._speaker = speaker
         if now - self._last_sample >= 1 / SAMPLE_HZ:
-            self.history.append((now - self._t0, self.q.copy()))
+            self.history.append((now - self._t0, self.q.copy(), self.present.copy()))
             self._last_sample = now
         if now - self._last_curves >= 1 / CURVE_HZ and len(self.history) >= 2:
             self._draw_curves()
             self._last_curves = now
         self.shown += 1
 
+    def _take_present(self, present: Mapping[str, PresentPositions]) -> None:
+        """The present positions of every robot that has a fresh read; NaN for the others
+        (no read yet, reads failing, or not reported), so that nothing old is drawn as new."""
+        self.present[:] = np.nan
+        self.present_age = {}
+        for name, p in present.items():
+            seat = self.seats.get(name)
+            if seat is None or len(p.q) != len(seat.joint_names):
+                continue
+            self.present_age[seat.index] = p.age_s
+            if p.fresh(PRESENT_STALE_S):
+                lo = self.offsets[seat.index]
+                self.present[lo:lo + len(p.q)] = p.q
+
     def _draw_curves(self) -> None:
         from dyadbot.view.curves import CurvePanel, joint_curves
 
         seat = self._curve_names.index(self.curve_robot.value)
         robot = self.nodes.robots[seat]
+        cols = slice(self.offsets[seat], self.offsets[seat + 1])
         t = np.array([h[0] for h in self.history])
-        q = np.array([h[1] for h in self.history])[:, self.offsets[seat]:self.offsets[seat + 1]]
-        curves = joint_curves(t, q, robot)
+        q = np.array([h[1] for h in self.history])[:, cols]
+        present = np.array([h[2] for h in self.history])[:, cols]
+        curves = joint_curves(t, q, robot, present=present)
+        self.curve_note.content = present_note(self.present_age.get(seat))
         if seat != self._curve_seat or self._curves is None:
             if self._curves is not None:
                 self._curves.remove()
@@ -172,6 +203,16 @@ class LiveWebView:
 
     def close(self) -> None:
         self.server.stop()
+
+
+def present_note(age_s: float | None) -> str:
+    """The line over the curves: what the two series are, or that the present positions
+    are missing (`age_s` of the last read; None: none reported for this robot yet)."""
+    if age_s is None:
+        return "blue: commanded · present (orange): none measured yet"
+    if age_s > PRESENT_STALE_S:
+        return f"blue: commanded · present (orange): **none measured for {age_s:.1f} s**"
+    return "blue: commanded · orange: present (measured)"
 
 
 def telemetry_markdown(line: dict) -> str:
