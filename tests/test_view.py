@@ -1,6 +1,7 @@
 """`dyadbot view` without a browser: what FILE… means, the timeline, the curves, the server's
 life cycle (threads and port released, Ctrl-C exit 130) and bad input (one line, exit 2,
-nothing served). The page itself, in headless Chromium: test_view_page.py."""
+nothing served); `live --web`'s page model: the servos' present positions beside the commanded
+ones, from a live run on the emulator. The page itself, in headless Chromium: test_view_page.py."""
 
 from __future__ import annotations
 

@@ -27,7 +27,7 @@ from dyadbot.bus.present import PresentPositions
 from dyadbot.seats import seat_keys
 from dyadbot.view.server import ServeOptions, check_port
 
-HISTORY_S = 10.0  # s of commanded positions the curves show
+HISTORY_S = 10.0  # s of positions (commanded and present) the curves show
 CURVE_HZ = 2.0
 POSE_HZ = 20.0  # the scene is posed at most this often (the live loop calls show() ~33 Hz)
 SAMPLE_HZ = 20.0  # history samples kept per second
