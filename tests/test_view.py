@@ -306,6 +306,10 @@ def test_the_live_panel_says_the_latency_split_and_which_robots_are_idle():
     assert "desk-dxl: moving, 100 Hz" in text and "idle gap" not in text.split("desk-sts")[0]
     assert "desk-sts: **IDLE**, 100 Hz, 2 idle gap(s)" in text
     assert telemetry_markdown({"robots": {}}) == "latency: no window sent yet"
+    # a second without a window after windows were sent: the last latency, marked as old
+    behind = telemetry_markdown({"robots": line["robots"]}, line)
+    assert behind.startswith("latency p50 **186 ms** (p95 237) — **none sent in the last second**")
+    assert "desk-sts: **IDLE**" in behind
 
 
 @needs_viser

@@ -78,6 +78,7 @@ class LiveWebView:
         self._t0 = time.monotonic()
         self._last_sample = self._last_curves = self._last_pose = 0.0
         self._speaker: int | None = None
+        self._last_latency: dict | None = None  # the last telemetry line that had a latency
         self.shown = 0  # show() calls, for figures
 
     @classmethod
@@ -122,7 +123,9 @@ class LiveWebView:
         from a sound to its servo command with its parts (p50 of the last second), each
         robot's control rate, and which robots are idle (compute fell behind, blending to
         the idle motion) with their idle gaps so far."""
-        self.telemetry.content = telemetry_markdown(line)
+        if line.get("latency_ms"):
+            self._last_latency = line
+        self.telemetry.content = telemetry_markdown(line, self._last_latency)
 
     @property
     def url(self) -> str:
@@ -215,12 +218,19 @@ def present_note(age_s: float | None) -> str:
     return "blue: commanded · orange: present (measured)"
 
 
-def telemetry_markdown(line: dict) -> str:
-    """Markdown of one live telemetry line (see `LiveWebView.show_telemetry`)."""
+def telemetry_markdown(line: dict, last: dict | None = None) -> str:
+    """Markdown of one live telemetry line (see `LiveWebView.show_telemetry`). A second in
+    which no window was sent shows the `last` line's latency, marked as such: windows were
+    sent before, compute is behind now."""
     lat = line.get("latency_ms") or {}
     parts = line.get("latency_parts_ms") or {}
+    stale = not lat and bool(last and last.get("latency_ms"))
+    if stale:
+        lat, parts = last["latency_ms"], last.get("latency_parts_ms") or {}
     head = (f"latency p50 **{lat['p50']:.0f} ms** (p95 {lat['p95']:.0f})" if lat
             else "latency: no window sent yet")
+    if stale:
+        head += " — **none sent in the last second** (compute behind)"
     split = ", ".join(f"{k.replace('_', ' ')} {v:.0f}" for k, v in parts.items())
     rows = []
     for name, r in (line.get("robots") or {}).items():
