@@ -7,13 +7,16 @@ onnxruntime and numpy only — importing this package never imports torch.
     motion = generate(model, load_conversation("talk.wav"))      # DyadMotion, 2 people
     motion.save("talk_motion.npz")
 
-Streaming: `Streamer(model).push(chunk)` → list of `MotionWindow`. See docs/generator.md.
+Streaming: `Streamer(model).push(chunk)` → list of `MotionWindow`. Live generation is the
+same engine in the causal mode (`mode=CAUSAL`, `dyadbot.generator.modes`). See
+docs/generator.md.
 """
 
 from dyadbot.generator.conversation import Conversation, load_conversation
 from dyadbot.generator.engine import Engine, GenerationSettings, MotionWindow
 from dyadbot.generator.errors import ConversationError, ModelDirError
 from dyadbot.generator.model import GeneratorModel, load_model
+from dyadbot.generator.modes import CAUSAL, EXACT, Mode
 from dyadbot.generator.offline import generate, style_vector
 from dyadbot.generator.sampling import SamplingSettings
 from dyadbot.generator.streaming import Streamer
@@ -21,8 +24,8 @@ from dyadbot.generator.turns import Turns, read_turns
 from dyadbot.generator.vad import VadSettings, VoiceActivity
 
 __all__ = [
-    "Conversation", "ConversationError", "Engine", "GenerationSettings", "GeneratorModel",
-    "ModelDirError", "MotionWindow", "SamplingSettings", "Streamer", "Turns", "VadSettings",
-    "VoiceActivity", "generate", "load_conversation", "load_model", "read_turns",
-    "style_vector",
+    "CAUSAL", "EXACT", "Conversation", "ConversationError", "Engine", "GenerationSettings",
+    "GeneratorModel", "Mode", "ModelDirError", "MotionWindow", "SamplingSettings", "Streamer",
+    "Turns", "VadSettings", "VoiceActivity", "generate", "load_conversation", "load_model",
+    "read_turns", "style_vector",
 ]

@@ -3,7 +3,9 @@
 Offline generation and streaming run this same object (offline pushes everything and calls
 `finish`), and every graph is run on windows that either hold a frame's whole receptive
 field or end where the conversation or a role segment really ends, so the frames it emits
-do not depend on how the input was chunked.
+do not depend on how the input was chunked. Live generation runs it too, in the causal
+mode chosen at construction: what a decision may wait for, per mode, is in
+`dyadbot.generator.modes` (roles, codes and features read ahead, step joins, flags).
 
 Per window step t (4 frames): the speaker is `roles[t]` (RoleTracker over the flags); the
 conditioning of t is the audio/style encoders over the speaker's normalised features
@@ -28,6 +30,7 @@ from dyadbot.blas_threads import capped
 from dyadbot.generator.buffers import FrameBuffer
 from dyadbot.generator.chain import ChainSampler
 from dyadbot.generator.model import GeneratorModel, part_spans
+from dyadbot.generator.modes import EXACT, Mode
 from dyadbot.generator.roles import RoleTracker, step_flags
 from dyadbot.generator.sampling import SamplingSettings
 from dyadbot.generator.smoothing import WindowSmoother
@@ -51,8 +54,8 @@ class GenerationSettings:
     min_turn_steps: int = 4
     style: np.ndarray | None = None  # (style_dim,) fixed style vector (emotion editing)
     chunk_steps: int = 64  # most steps handled per graph call when much input is waiting
-    # Gaussian smoothing of the body and hands, in frames (0: off; None: the engine's own
-    # default, `Engine.SMOOTH_SIGMA`); frames wait ceil(2·sigma) more (generator.smoothing)
+    # Gaussian smoothing of the body and hands, in frames (0: off; None: the engine mode's
+    # default, `Mode.smooth_sigma`); frames wait ceil(2·sigma) more (generator.smoothing)
     smooth_sigma: float | None = None
     # scale body and hand motion by the model's calibrated variance gains, if it has them
     # (generator.variance; `dyadbot variance`); False: the decoders' own output
@@ -104,11 +107,11 @@ class Segment:
 
 
 class Engine:
-    SMOOTH_SIGMA = 2.5  # frames; docs/evaluation.md "Smoothing"
     def __init__(self, model: GeneratorModel, settings: GenerationSettings | None = None,
                  identities: tuple[int, int] = (0, 0),
-                 progress: Callable[[int], None] | None = None):
-        self.m, self.s = model, settings or GenerationSettings()
+                 progress: Callable[[int], None] | None = None, mode: Mode = EXACT):
+        self.m, self.s, self.mode = model, settings or GenerationSettings(), mode
+        self.chunk_steps = mode.chunk_steps(self.s.chunk_steps)
         c = model.chain
         self.w = model.window
         self.overlap = c.block_steps // 2 if self.s.overlap is None else self.s.overlap
@@ -116,6 +119,7 @@ class Engine:
         self.history = int(min(max(self.s.history or self.overlap, 1), c.block_steps - 1))
         self.reach = max(model.decoder_reach.values())
         self.hist_decode = max(self.history, self.reach + 1)
+        self.codes_wait = max(mode.codes_ahead(model, s) for s in model.decoder_reach)
         self.ids = identities
         self.progress = progress
         width = model.stats.mean.size
@@ -131,7 +135,7 @@ class Engine:
                            else self.feats)
         self.flags = FrameBuffer((2,), bool)
         self.final = [FrameBuffer((self.width,)) for _ in range(2)]
-        sigma = self.SMOOTH_SIGMA if self.s.smooth_sigma is None else float(self.s.smooth_sigma)
+        sigma = mode.smooth_sigma if self.s.smooth_sigma is None else float(self.s.smooth_sigma)
         self.smoother = WindowSmoother(sigma, (0, self.spans["hands"][1]), self.width)
         self.tracker = RoleTracker(self.s.min_turn_steps)
         self.roles: list[int] = []
@@ -229,20 +233,23 @@ class Engine:
                 return out
 
     def _roles(self) -> bool:
-        n = self.flags.end // self.w
-        if n <= self.flag_steps and not (self.finished and self.tracker.pending):
-            return False
-        steps = step_flags(self.flags.get(self.flag_steps * self.w, n * self.w).T, self.w)
-        self.flag_steps = n
+        w = self.w
+        n = self.flags.end // w
+        decided = []
+        if n > self.flag_steps or (self.finished and self.tracker.pending):
+            steps = step_flags(self.flags.get(self.flag_steps * w, n * w).T, w)
+            self.flag_steps = n
+            decided = self.tracker.push(steps, final=self.finished)
         before = len(self.roles)
-        self.roles.extend(self.tracker.push(steps, final=self.finished))
+        target = self.n_steps if self.finished else self.cond_next
+        self.roles.extend(self.mode.roles(decided, self.tracker.speaker, target - before))
         return len(self.roles) > before
 
     def _conditioning(self) -> bool:
         c, w = self.m.chain, self.w
         have = self.feats[0].end
         last = have // w if self.finished else (have - c.lookahead_frames) // w
-        t_a, t_b = self.cond_next, min(last, self.cond_next + self.s.chunk_steps)
+        t_a, t_b = self.cond_next, min(last, self.cond_next + self.chunk_steps)
         if t_b <= t_a:
             return False
         ctx = max(-(-c.audio_context_frames // w), c.style_context_steps)
@@ -340,34 +347,41 @@ class Engine:
     # --- decoding ------------------------------------------------------------------------
 
     def _decodable_end(self, p: int, seg: Segment) -> int:
-        """First frame of `seg` that cannot be final yet."""
+        """First frame of `seg` that cannot be final yet: its frames wait for the later codes
+        and (the speaker's face) features they read, as many as the mode reads ahead."""
         w = self.w
         if seg.end is not None:
             end = seg.end * w
         else:
-            end = max(seg.start * w, (seg.known - self.reach) * w)
+            end = max(seg.start, seg.known - self.codes_wait) * w
         if seg.role == "speaker" and not self.finished:
-            end = min(end, self.feats[p].end - self.m.face_reach)
+            end = min(end, self.feats[p].end - self.mode.features_ahead(self.m))
         return end
 
     def _finalize(self, p: int) -> bool:
-        moved = False
+        moved, w = False, self.w
         while self.segments[p]:
             done = self.final[p].end
-            seg = next((s for s in self.segments[p] if (s.end is None or s.end * self.w > done)),
-                       None)
+            seg = next((s for s in self.segments[p] if s.end is None or s.end * w > done), None)
             if seg is None:
                 return moved
-            end = min(self._decodable_end(p, seg), done + self.s.chunk_steps * self.w)
+            end = min(self._decodable_end(p, seg), done + self.chunk_steps * w)
             if end <= done:
                 return moved
-            if seg.start > 0 and seg.delta is None and done == seg.start * self.w:
+            s0 = seg.start * w
+            if seg.start > 0 and seg.delta is None and done == s0:  # a role swap
                 prev = self.final[p].get(done - 1, done)[0]
                 seg.delta = prev - self._raw(p, seg, done - 1, done)[0]
-            raw = self._raw(p, seg, done, end)
+            join = self.mode.rejoins and done > s0  # the last frame sent, decoded again
+            fa = done - 1 if join else done
+            raw = self._raw(p, seg, fa, end)
             if seg.delta is not None:
-                f = np.arange(done, end) - seg.start * self.w
+                f = np.arange(fa, end) - s0
                 raw = raw + fade_out(f + 1, self.s.fade_frames)[:, None] * seg.delta[None, :]
+            if join:
+                gap = self.final[p].get(done - 1, done)[0] - raw[0]
+                k = np.arange(1, end - done + 1)
+                raw = raw[1:] + fade_out(k, w)[:, None] * gap[None, :]
             self.final[p].append(raw.astype(np.float32))
             moved = True
         return moved
@@ -383,24 +397,16 @@ class Engine:
                 continue
             r = self.m.decoder_reach[stream]
             lo = max(fa // w - r, seg.first)
-            hi = min(-(-fb // w) + self._codes_ahead(stream),
+            hi = min(-(-fb // w) + self.mode.codes_ahead(self.m, stream),
                      seg.end if seg.end is not None else seg.known)
             codes = np.asarray(seg.codes[part][lo - seg.first:hi - seg.first], np.int64)[None]
             y = self.m.run(self.m.decoder(stream), {"indices": codes})[0][0]
             out[:, a:b] = y[fa - lo * w:fb - lo * w]
         return out
 
-    def _codes_ahead(self, stream: str) -> int:
-        """Later codes a decoded frame may use: the decoder's whole reach (exact, offline)."""
-        return self.m.decoder_reach[stream]
-
-    def _features_ahead(self) -> int:
-        """Later feature frames a regressed face frame may use: the regressor's whole reach."""
-        return self.m.face_reach
-
     def _face(self, p: int, fa: int, fb: int) -> np.ndarray:
         lo = max(0, fa - self.m.face_reach)
-        hi = min(fb + self._features_ahead(), self.feats[p].end)
+        hi = min(fb + self.mode.features_ahead(self.m), self.feats[p].end)
         x = self.feats[p].get(lo, hi)[:, self.m.face_columns]
         if hi < fb:  # live with a negative look-ahead: the step's last frames are not heard
             x = np.concatenate([x, np.repeat(x[-1:], fb - hi, axis=0)])
@@ -411,7 +417,9 @@ class Engine:
     # --- output --------------------------------------------------------------------------
 
     def _emit(self) -> MotionWindow | None:
-        end = min(self.final[0].end, self.final[1].end, self.flags.end)
+        end = min(self.final[0].end, self.final[1].end)
+        if self.mode.waits_for_flags:
+            end = min(end, self.flags.end)
         if self.finished:
             end = min(end, self.n_frames)
         if end <= self.emitted:
@@ -419,9 +427,19 @@ class Engine:
         a = self.emitted
         feats = np.stack([self.final[p].get(a, end) for p in range(2)])
         speaker = np.asarray(self.roles, np.int64)[np.arange(a, end) // self.w]
-        win = MotionWindow(a, feats, self.flags.get(a, end).T.copy(), speaker)
         self.emitted = end
-        return win
+        return MotionWindow(a, feats, self._speaking(a, end), speaker)
+
+    def _speaking(self, a: int, b: int) -> np.ndarray:
+        """(2, b − a) speaking flags of frames [a, b); frames whose flags are not decided yet
+        (causal mode only) get the latest decided ones."""
+        known = min(b, self.flags.end)
+        flags = np.zeros((b - a, 2), bool)
+        if known > a:
+            flags[:known - a] = self.flags.get(a, known)
+        if known < b and self.flags.end > self.flags.start:
+            flags[max(known, a) - a:] = self.flags.get(self.flags.end - 1, self.flags.end)[0]
+        return flags.T.copy()
 
     def _trim(self) -> None:
         w, c = self.w, self.m.chain
@@ -431,6 +449,8 @@ class Engine:
         self._drop_features_before(keep_feats)
         for p in range(2):
             self.final[p].drop_before(min(self.emitted, (self.step_next - self.hist_decode) * w) - 1)
-        self.flags.drop_before(self.emitted - 1)
+        # the flags of steps not yet given to the role tracker are kept (causal frames may be
+        # emitted before their flags; exact ones never pass flag_steps · w: the same rule)
+        self.flags.drop_before(min(self.emitted, self.flag_steps * w) - 1)
         for t in [t for t in self.cond if t < self.step_next - c.block_steps - 1]:
             del self.cond[t]

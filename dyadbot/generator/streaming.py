@@ -12,7 +12,9 @@ Praat's voicing threshold is relative to the loudest part of the analysed signal
 `log_f0`/`voiced` can differ from whole-file extraction at quiet frames, and turns are
 found by the same causal voice activity detector as offline. With the same features the
 motion is exactly the offline motion (the shared `Engine`); `latency_s` is the most any
-frame can be late (see docs/generator.md for the figures).
+frame can be late (see docs/generator.md for the figures). Live generation builds one in the
+causal mode (`mode=CAUSAL`, `dyadbot.generator.modes`) with no pitch margin
+(`dyadbot.live.generator`).
 """
 
 from __future__ import annotations
@@ -26,13 +28,14 @@ from dyadbot.audio.framing import frame_count
 from dyadbot.generator.engine import Engine, GenerationSettings, MotionWindow
 from dyadbot.generator.errors import ConversationError
 from dyadbot.generator.model import GeneratorModel
+from dyadbot.generator.modes import EXACT, Mode
 from dyadbot.generator.vad import VadSettings, VoiceActivity
 
 
 class Streamer:
     def __init__(self, model: GeneratorModel, settings: GenerationSettings | None = None,
                  sr: int = 16000, channels: int = 2, vad: VadSettings | None = None,
-                 context_s: float = 0.5):
+                 context_s: float = 0.5, mode: Mode = EXACT, pitch_margin_s: float = 0.1):
         if channels not in (1, 2):
             raise ConversationError(f"channels must be 1 (one speaker) or 2 (one person per "
                                     f"channel), got {channels}")
@@ -41,7 +44,7 @@ class Streamer:
         self.fs, self.fps = self.cfg.sr, self.cfg.fps
         self.settings = settings or GenerationSettings()
         self.vad_settings = vad or VadSettings()
-        self.engine = Engine(model, self.settings)
+        self.engine = Engine(model, self.settings, mode=mode)
         self.vad = VoiceActivity(channels, self.vad_settings)
         self.resampler = None
         if self.sr != self.fs:
@@ -51,7 +54,9 @@ class Streamer:
         # frames whose centres are a whole number of samples apart: buffer starts snap to them
         self.grid = next(k for k in range(1, 1000) if (k * self.fs / self.fps).is_integer())
         self.context = int(math.ceil(context_s * self.fps / self.grid)) * self.grid
-        self.right = self.cfg.n_fft // 2 + int(0.1 * self.fs)
+        # samples past a frame's centre before its features are computed: half an FFT window
+        # for the mel frame, plus `pitch_margin_s` for Praat's pitch tracker
+        self.right = self.cfg.n_fft // 2 + int(round(pitch_margin_s * self.fs))
         self.audio = np.zeros((channels, 0), np.float32)
         self.a0 = 0  # global sample index of audio[:, 0]
         self.total = 0  # samples received (at the feature rate)
@@ -59,7 +64,8 @@ class Streamer:
 
     @property
     def latency_s(self) -> float:
-        """Most seconds between a sound and the motion frame at its time being returned."""
+        """Most seconds between a sound and the motion frame at its time being returned (the
+        exact mode; live's figure is `LiveGenerator.budget`)."""
         e, c = self.engine, self.m.chain
         w = self.m.window
         flags = w * (self.settings.min_turn_steps - 1) + self.vad_settings.delay

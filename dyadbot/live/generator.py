@@ -1,8 +1,9 @@
 """Audio samples in, both people's motion windows out, one generator step at a time.
 
-`LiveGenerator` wraps the generator's `Streamer` (rolling-buffer features, the causal voice
-activity detector) around a `LiveEngine`, and hands audio to it exactly when the next window
-step can be made: the step's 4 frames, the audio encoder's look-ahead (4 frames) and the
+`LiveGenerator` runs the generator's `Streamer` (rolling-buffer features, the causal voice
+activity detector) with its engine in the causal mode (`dyadbot.generator.modes.CAUSAL`:
+where live decisions differ from offline ones, and why), and hands audio to it exactly when
+the next window step can be made: the step's 4 frames, the audio encoder's look-ahead (4 frames) and the
 feature margin past the last of them (half an FFT window for the mel frame plus
 `pitch_margin_s` for Praat's pitch tracker). Splitting the audio at those sample counts
 makes the motion independent of how the audio arrived (block sizes, timing), so the same
@@ -18,9 +19,9 @@ import numpy as np
 
 from dyadbot.generator.engine import GenerationSettings, MotionWindow
 from dyadbot.generator.model import GeneratorModel
+from dyadbot.generator.modes import CAUSAL
 from dyadbot.generator.streaming import Streamer
 from dyadbot.generator.vad import VadSettings
-from dyadbot.live.engine import LiveEngine
 
 DEFAULT_PITCH_MARGIN_S = 0.0  # measured: 0 to 0.1 s changes voicing on 0.05 % of frames
 
@@ -46,12 +47,12 @@ class LiveGenerator:
                  pitch_margin_s: float = DEFAULT_PITCH_MARGIN_S):
         self.model = model
         self.sr = int(sr)
-        self.streamer = Streamer(model, settings, sr=sr, channels=channels, vad=vad)
-        self.engine = LiveEngine(model, self.streamer.settings)
-        self.streamer.engine = self.engine
+        self.pitch_margin_s = pitch_margin_s
+        self.streamer = Streamer(model, settings, sr=sr, channels=channels, vad=vad,
+                                 mode=CAUSAL, pitch_margin_s=pitch_margin_s)
+        self.engine = self.streamer.engine
         cfg = model.feature_config
         self.fs, self.fps = cfg.sr, cfg.fps
-        self.streamer.right = cfg.n_fft // 2 + int(round(pitch_margin_s * self.fs))
         self.right = self.streamer.right
         self.channels = channels
         self.exact = self.sr == self.fs  # without resampling, pushes split at exact samples
@@ -92,7 +93,7 @@ class LiveGenerator:
         """Run a throwaway generator over quiet noise, so that the first real step does not
         pay for imports and first graph runs (seconds, with the GIL held) while robots move."""
         other = LiveGenerator(self.model, self.streamer.settings, self.sr, self.channels,
-                              self.streamer.vad_settings, (self.right - self.model.feature_config.n_fft // 2) / self.fs)
+                              self.streamer.vad_settings, self.pitch_margin_s)
         noise = np.random.default_rng(0).normal(0, 1e-3, (self.channels, int(seconds * self.sr)))
         other.push(noise.astype(np.float32))
         other.finish()
