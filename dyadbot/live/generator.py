@@ -3,9 +3,9 @@
 `LiveGenerator` runs the generator's `Streamer` (rolling-buffer features, the causal voice
 activity detector) with its engine in the causal mode (`dyadbot.generator.modes.CAUSAL`:
 where live decisions differ from offline ones, and why), and hands audio to it exactly when
-the next window step can be made: the step's 4 frames, the audio encoder's look-ahead (4 frames) and the
-feature margin past the last of them (half an FFT window for the mel frame plus
-`pitch_margin_s` for Praat's pitch tracker). Splitting the audio at those sample counts
+the next window step can be made: the step's 4 frames, the audio encoder's look-ahead
+(4 frames) and the feature margin past the last of them (half an FFT window for the mel
+frame plus `pitch_margin_s` for Praat's pitch tracker). Splitting the audio at those sample counts
 makes the motion independent of how the audio arrived (block sizes, timing), so the same
 file gives the same motion on every run, and features are computed once per step.
 """
