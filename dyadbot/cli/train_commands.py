@@ -3,12 +3,18 @@
 torch is imported only inside the command functions, so `dyadbot --help` works without it;
 without torch (or onnx/onnxruntime for export) a command says in one line what to install.
 The same commands run under `torchrun` for multi-process / multi-node training (DDP).
+SIGTERM or SIGUSR1 (a scheduler's preemption notice) ends a train command after the current
+step and its checkpoint, with one `stopped:` line and exit code 75
+(`dyadbot.training.preempt.EXIT_PREEMPTED`), so a job script can requeue the job; the same
+command with `--resume` continues.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import importlib.util
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -19,6 +25,25 @@ from dyadbot.errors import InputError
 VQ_STREAM_CHOICES = ("speaker_body", "speaker_hands", "listener_face", "listener_body",
                      "listener_hands", "all")
 INSTALL_HINT = "pip install 'dyadbot[train]'"
+# dyadbot.training.precision.CHOICES, named here so that building the parser does not
+# import torch; a test keeps the two in step
+PRECISION_CHOICES = ("auto", "fp32", "bf16", "fp16")
+
+
+def preemptible(cmd):
+    """A train command that a stop signal ends with one `stopped:` line and exit code 75."""
+    @functools.wraps(cmd)
+    def run(args) -> int:
+        _need("torch")
+        from dyadbot.training.preempt import EXIT_PREEMPTED, Preempted
+
+        try:
+            return cmd(args)
+        except Preempted as e:
+            if int(os.environ.get("RANK", "0")) == 0:
+                print(f"stopped: {e}", file=sys.stderr)
+            return EXIT_PREEMPTED
+    return run
 
 
 def _need(*modules: str) -> None:
@@ -38,12 +63,22 @@ def _config(args):
 
         torch.set_num_threads(args.threads)
 
+    if getattr(args, "workers", None) is not None and args.workers < 0:
+        raise InputError(f"--workers must be >= 0 (0: batches in the training process), "
+                         f"got {args.workers}")
     cfg = load_config(args.config, args.set or [])
     if args.steps is not None:
         if args.steps < 1:
             raise InputError(f"--steps must be >= 1, got {args.steps}")
         cfg = with_override(cfg, f"{args.model_key}.optim.steps", args.steps)
     return cfg
+
+
+def _settings(cfg, args):
+    """The loop's settings from the config and the run options of the command line."""
+    from dyadbot.training.loop import LoopSettings
+
+    return LoopSettings.of(cfg, not args.no_progress, args.device, args.precision, args.workers)
 
 
 def _features(cfg):
@@ -55,8 +90,6 @@ def _features(cfg):
 
 def _clips(args, audio: bool, feature_config=None):
     """The usable clips of --data; bad clips are one note each (rank 0 only) and a count."""
-    import os
-
     from dyadbot.training.sources import read_clips
 
     cache = Path(args.feature_cache) if getattr(args, "feature_cache", None) else None
@@ -65,11 +98,11 @@ def _clips(args, audio: bool, feature_config=None):
                       notes=main)
 
 
+@preemptible
 def cmd_train_vqvae(args) -> int:
     _need("torch")
     output_dir(args.output, "run folder")
     from dyadbot.training import ddp, train_vqvae
-    from dyadbot.training.loop import LoopSettings
 
     cfg = _config(args)
     clips = _clips(args, audio=False)
@@ -78,7 +111,7 @@ def cmd_train_vqvae(args) -> int:
         streams = _vq_streams(args.data, clips) if args.stream == "all" else (args.stream,)
         for name in streams:
             run_dir = Path(args.output) / name if args.stream == "all" else Path(args.output)
-            settings = LoopSettings.of(cfg, not args.no_progress, args.device)
+            settings = _settings(cfg, args)
             result = train(train_vqvae.vqvae_task(cfg, clips, name, str(args.data)), run_dir,
                            settings, args.resume, env)
             if env.is_main:
@@ -108,18 +141,18 @@ def _vq_streams(data, clips) -> tuple[str, ...]:
     return kept
 
 
+@preemptible
 def cmd_train_face(args) -> int:
     _need("torch")
     output_dir(args.output, "run folder")
     from dyadbot.training import ddp, train_face
-    from dyadbot.training.loop import LoopSettings
 
     cfg = _config(args)
     fcfg = _features(cfg)
     clips = _clips(args, audio=True, feature_config=fcfg)
     env = ddp.setup(args.device)
     try:
-        settings = LoopSettings.of(cfg, not args.no_progress, args.device)
+        settings = _settings(cfg, args)
         result = train(train_face.face_task(cfg, clips, str(args.data), fcfg), Path(args.output),
                        settings, args.resume, env)
         if env.is_main:
@@ -129,11 +162,11 @@ def cmd_train_face(args) -> int:
     return 0
 
 
+@preemptible
 def cmd_train_transformer(args) -> int:
     _need("torch")
     output_dir(args.output, "run folder")
     from dyadbot.training import ddp, train_transformer
-    from dyadbot.training.loop import LoopSettings
 
     cfg = _config(args)
     if not args.vq:
@@ -144,7 +177,7 @@ def cmd_train_transformer(args) -> int:
     clips = _clips(args, audio=True, feature_config=fcfg)
     env = ddp.setup(args.device)
     try:
-        settings = LoopSettings.of(cfg, not args.no_progress, args.device)
+        settings = _settings(cfg, args)
         task = train_transformer.transformer_task(cfg, clips, vq_paths, str(args.data), fcfg)
         result = train(task, Path(args.output), settings, args.resume, env)
         if env.is_main:
@@ -154,6 +187,7 @@ def cmd_train_transformer(args) -> int:
     return 0
 
 
+@preemptible
 def cmd_train_fgd(args) -> int:
     _need("torch", "onnx", "onnxruntime")
     output_dir(args.output, "run folder")
@@ -167,6 +201,9 @@ def cmd_train_fgd(args) -> int:
         torch.set_num_threads(args.threads)
     if args.steps is not None and args.steps < 1:
         raise InputError(f"--steps must be >= 1, got {args.steps}")
+    if args.workers is not None and args.workers < 0:
+        raise InputError(f"--workers must be >= 0 (0: batches in the training process), "
+                         f"got {args.workers}")
     if args.seed < 0:
         raise InputError(f"--seed must be >= 0, got {args.seed}")
     export = Path(args.export) if args.export else None
@@ -175,7 +212,7 @@ def cmd_train_fgd(args) -> int:
     cfg = FgdConfig(seed=args.seed, **({"steps": args.steps} if args.steps else {}))
     clips = _clips(args, audio=False)
     result = train_fgd(cfg, clips, Path(args.output), str(args.data), args.resume,
-                       not args.no_progress, args.device)
+                       not args.no_progress, args.device, args.precision, args.workers)
     _report("fgd", result)
     if export is not None:
         m = export_extractor(result.run_dir, export)
@@ -249,7 +286,18 @@ def _common(p: argparse.ArgumentParser, model_key: str) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--threads", type=int, help="torch CPU threads (default: torch's choice; "
                    "1 is fastest on a busy machine)")
+    _run_options(p)
     p.set_defaults(model_key=model_key)
+
+
+def _run_options(p: argparse.ArgumentParser) -> None:
+    """--precision and --workers: how the steps run on a GPU (docs/training.md)."""
+    p.add_argument("--precision", choices=PRECISION_CHOICES, default="auto",
+                   help="auto (default): bf16 autocast on a GPU that has it, fp16 with loss "
+                        "scaling on an older GPU, fp32 on CPU")
+    p.add_argument("--workers", type=int, metavar="N",
+                   help="processes that prepare batches ahead of the step (default: 0 on CPU, "
+                        "in-process; up to 4 per GPU on CUDA)")
 
 
 def register(sub) -> None:
@@ -290,6 +338,7 @@ def register(sub) -> None:
     p.add_argument("--device", default="auto", help="auto (GPU if any), cpu, cuda or cuda:N")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--threads", type=int, help="torch CPU threads (1 is fastest on a busy machine)")
+    _run_options(p)
     p = command(sub, "export", "export trained checkpoints to an ONNX model folder",
                 "dyadbot export runs/vq runs/face runs/transformer -o model", cmd_export)
     p.add_argument("checkpoints", nargs="+",

@@ -2,7 +2,8 @@
 
 A checkpoint holds the model's state (buffers included, so the EMA codebook), optimiser,
 scheduler, step, every rank's RNG states (python, numpy, torch, CUDA), the run's `meta`
-(config, stream, statistics… JSON-ready) and the latest metrics. Files are
+(config, stream, statistics… JSON-ready), the latest metrics and, for an fp16 run only, the
+GradScaler's state (`scaler`; other checkpoints have no such key, as before fp16 existed). Files are
 `RUN_DIR/checkpoints/step_NNNNNNN.pt`, written atomically; `latest()` finds the newest.
 They load with `torch.load(weights_only=True)`: no pickled code.
 """
@@ -36,11 +37,15 @@ class Checkpoint:
     rng: list | None = None  # one capture_rng() per rank
     metrics: dict | None = None
     path: Path | None = None
+    scaler: dict | None = None  # fp16 loss scaling (precision.py)
 
     def to_dict(self) -> dict:
-        return {"format": FORMAT, "kind": self.kind, "step": self.step, "model": self.model,
-                "meta": self.meta, "optimizer": self.optimizer, "scheduler": self.scheduler,
-                "rng": self.rng, "metrics": self.metrics or {}}
+        out = {"format": FORMAT, "kind": self.kind, "step": self.step, "model": self.model,
+               "meta": self.meta, "optimizer": self.optimizer, "scheduler": self.scheduler,
+               "rng": self.rng, "metrics": self.metrics or {}}
+        if self.scaler is not None:
+            out["scaler"] = self.scaler
+        return out
 
 
 def capture_rng() -> dict:
@@ -125,7 +130,7 @@ def load(path: str | Path, map_location: str | torch.device = "cpu") -> Checkpoi
         raise InputError(f"{p}: not a dyadbot checkpoint (format "
                          f"{d.get('format') if isinstance(d, dict) else type(d).__name__!r})")
     return Checkpoint(d["kind"], int(d["step"]), d["model"], d["meta"], d.get("optimizer"),
-                      d.get("scheduler"), d.get("rng"), d.get("metrics"), p)
+                      d.get("scheduler"), d.get("rng"), d.get("metrics"), p, d.get("scaler"))
 
 
 def _tuples_to_lists(x):

@@ -41,10 +41,24 @@ def pick_device(name: str, local_rank: int = 0) -> torch.device:
     if name.startswith("cuda"):
         if not torch.cuda.is_available():
             raise InputError(f"--device {name}: no CUDA GPU is available here; use --device cpu")
-        return torch.device(name if ":" in name else f"cuda:{local_rank}")
+        if ":" in name:
+            return torch.device(name)
+        return torch.device(f"cuda:{local_gpu(local_rank, torch.cuda.device_count())}")
     if name != "cpu":
         raise InputError(f"--device {name!r}: use auto, cpu, cuda or cuda:N")
     return torch.device("cpu")
+
+
+def local_gpu(local_rank: int, visible: int) -> int:
+    """The GPU index of a process: its LOCAL_RANK among the node's GPUs, or 0 when the job
+    scheduler shows each process only its own GPU (SLURM's --gpus-per-task)."""
+    if local_rank < visible:
+        return local_rank
+    if visible == 1:
+        return 0
+    raise InputError(f"LOCAL_RANK {local_rank} but this process sees {visible} GPUs; start one "
+                     "process per GPU (torchrun --nproc_per_node = GPUs per node) and let each "
+                     "see all of its node's GPUs, or only its own one")
 
 
 def setup(device: str = "auto") -> DistEnv:

@@ -75,9 +75,11 @@ class FgdConfig:
         return OptimConfig(steps=self.steps, batch_size=self.batch_size, lr=self.lr,
                            weight_decay=0.0, warmup=100, min_lr_ratio=0.05, grad_clip=1.0)
 
-    def loop(self, progress: bool, device: str = "auto") -> LoopSettings:
+    def loop(self, progress: bool, device: str = "auto", precision: str = "auto",
+             workers: int | None = None) -> LoopSettings:
         every = max(1, min(self.val_every, self.steps))
-        return LoopSettings(self.seed, self.log_every, every, every, 2, progress, device)
+        return LoopSettings(self.seed, self.log_every, every, every, 2, progress, device,
+                            precision, workers)
 
 
 class MotionAutoencoder(nn.Module):
@@ -209,9 +211,10 @@ def fgd_task(cfg: FgdConfig, clips: Sequence[Clip], source: str) -> tuple[TrainT
 
 
 def train_fgd(cfg: FgdConfig, clips: Sequence[Clip], run_dir: Path, source: str,
-              resume: bool = False, progress: bool = True, device: str = "auto") -> TrainResult:
+              resume: bool = False, progress: bool = True, device: str = "auto",
+              precision: str = "auto", workers: int | None = None) -> TrainResult:
     task, _ = fgd_task(cfg, clips, source)
-    return train(task, run_dir, cfg.loop(progress, device), resume)
+    return train(task, run_dir, cfg.loop(progress, device, precision, workers), resume)
 
 
 def _corpus_info(source: str) -> dict:

@@ -13,10 +13,17 @@ The loop seeds python/numpy/torch (model construction with `seed` on every rank,
 (DistributedSampler under DDP, one shard per rank), and checkpoints model, optimiser,
 scheduler, step and every rank's RNG states, so `resume=True` continues bit-for-bit.
 Rank 0 alone writes `train.csv`, `val.csv`, `loss.png`, `meta.json` and checkpoints.
+
+For GPUs: `LoopSettings.precision` runs the steps under torch.autocast (`precision.py`; fp32,
+the default on CPU, is the plain path), `workers` prepares batches in prefetching worker
+processes (`batches.py`; the same batches as in-process), and SIGTERM/SIGUSR1 end the run
+after the current step with a checkpoint and `Preempted` (`preempt.py`), so a scheduler's
+requeued job continues with `resume=True`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import random
@@ -29,14 +36,17 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch import nn
-from torch.utils.data import Dataset, DistributedSampler, default_collate
+from torch.utils.data import Dataset, DistributedSampler
 
 from dyadbot.atomic import atomic_output
 from dyadbot.errors import InputError
 from dyadbot.training import checkpoint as ck
 from dyadbot.training import ddp
+from dyadbot.training.batches import resolve_workers, step_batches
 from dyadbot.training.config import OptimConfig, TrainConfig
 from dyadbot.training.curves import CurveLog, plot_curves
+from dyadbot.training.precision import Precision
+from dyadbot.training.preempt import Preempted, StopSignals
 
 
 @dataclass
@@ -83,6 +93,15 @@ class TrainTask:
 
 @dataclass(frozen=True)
 class LoopSettings:
+    """How a run is executed. Only `precision` changes the arithmetic: an fp32 run computes
+    the same bytes with any number of workers.
+
+    precision  auto | fp32 | bf16 | fp16 (`precision.py`; auto: bf16 on a GPU with it,
+               fp16 on an older GPU, fp32 on CPU)
+    workers    batch-loading worker processes; None: 0 on CPU (in-process), a few on CUDA
+    prefetch   batches each worker prepares ahead
+    """
+
     seed: int = 0
     log_every: int = 25
     val_every: int = 250
@@ -90,11 +109,15 @@ class LoopSettings:
     keep_checkpoints: int = 3
     progress: bool = True
     device: str = "auto"
+    precision: str = "auto"
+    workers: int | None = None
+    prefetch: int = 4
 
     @classmethod
-    def of(cls, cfg: TrainConfig, progress: bool = True, device: str = "auto") -> LoopSettings:
+    def of(cls, cfg: TrainConfig, progress: bool = True, device: str = "auto",
+           precision: str = "auto", workers: int | None = None) -> LoopSettings:
         return cls(cfg.seed, cfg.log_every, cfg.val_every, cfg.ckpt_every, cfg.keep_checkpoints,
-                   progress, device)
+                   progress, device, precision, workers)
 
 
 @dataclass
@@ -172,9 +195,14 @@ def prepare_run_dir(run_dir: Path, resume: bool, env: ddp.DistEnv) -> Path | Non
 
 def train(task: TrainTask, run_dir: Path, settings: LoopSettings, resume: bool = False,
           env: ddp.DistEnv | None = None) -> TrainResult:
-    """Train `task` for `task.optim.steps` steps in total (see the module docstring)."""
+    """Train `task` for `task.optim.steps` steps in total (see the module docstring).
+
+    Raises `Preempted` after the checkpoint of the step in which SIGTERM or SIGUSR1 arrived.
+    """
     env = env or ddp.setup(settings.device)
     run_dir = Path(run_dir)
+    amp = Precision.of(settings.precision, env.device)
+    workers = resolve_workers(settings.workers, env.device)
     resume_from = prepare_run_dir(run_dir, resume, env)
     ddp.barrier(env)
 
@@ -186,7 +214,7 @@ def train(task: TrainTask, run_dir: Path, settings: LoopSettings, resume: bool =
     sched = torch.optim.lr_scheduler.LambdaLR(opt, lr_lambda(task.optim))
     start = 0
     if resume_from is not None:
-        start = _restore(resume_from, task, model, opt, sched, env)
+        start = _restore(resume_from, task, model, opt, sched, env, amp)
     order = BatchOrder(task.dataset, task.optim.batch_size, settings.seed, env)
     wrapped = ddp.wrap(model, env)
 
@@ -194,6 +222,7 @@ def train(task: TrainTask, run_dir: Path, settings: LoopSettings, resume: bool =
     val_log = CurveLog(run_dir / "val.csv", start if resume_from else None) if env.is_main else None
     if env.is_main:
         _write_json(run_dir / "meta.json", {"kind": task.kind, "world_size": env.world_size,
+                                            **({"precision": amp.name} if amp.mixed else {}),
                                             **task.meta})
     total = task.optim.steps
     metrics: dict[str, float] = {}
@@ -203,63 +232,80 @@ def train(task: TrainTask, run_dir: Path, settings: LoopSettings, resume: bool =
     acc: dict[str, float] = {}
     weight: dict[str, float] = {}
     n_acc, t0 = 0, time.perf_counter()
-    for step in range(start, total):
-        batch = to_device(default_collate([task.dataset[i] for i in order.indices(step)]),
-                          env.device)
-        wrapped.train()
-        out = task.step(wrapped, batch)
-        if not torch.isfinite(out.loss):
-            raise InputError(f"{task.kind}: the loss became {float(out.loss.detach())} at step {step + 1}; "
-                             "lower the learning rate (--set <model>.optim.lr=...)")
-        opt.zero_grad(set_to_none=True)
-        out.loss.backward()
-        if task.optim.grad_clip > 0:
-            nn.utils.clip_grad_norm_(model.parameters(), task.optim.grad_clip)
-        opt.step()
-        sched.step()
-        for k, v in {"loss": float(out.loss.detach()), **out.metrics}.items():
-            w = out.weights.get(k, 1.0)
-            acc[k] = acc.get(k, 0.0) + v * w  # w = 1: exactly v, as before weights existed
-            weight[k] = weight.get(k, 0.0) + w
-        n_acc += 1
-        done = step + 1
-        last = done == total
-        if done % settings.log_every == 0 or last:
-            metrics = ddp.mean_across({k: v / weight[k] if weight[k] > 0 else math.nan
-                                       for k, v in acc.items()}, env)
-            if "resets" in metrics:  # a count: report the sum over the interval
-                metrics["resets"] *= n_acc
-            metrics["lr"] = sched.get_last_lr()[0]
-            metrics["sec_per_step"] = (time.perf_counter() - t0) / n_acc
-            if env.is_main:
-                train_log.append({"step": done, **metrics})
-                bar.set_postfix(loss=f"{metrics['loss']:.4f}")
-            acc, weight, n_acc, t0 = {}, {}, 0, time.perf_counter()
-        if task.evaluate is not None and (done % settings.val_every == 0 or last):
-            if env.is_main:
-                val = _evaluate(task, model)
-                val_log.append({"step": done, **val})
-            ddp.barrier(env)
-        if done % settings.ckpt_every == 0 or last:
-            rng = ddp.gather_objects(ck.capture_rng(), env)
-            if env.is_main:
-                saved = ck.save(ck.Checkpoint(task.kind, done, model.state_dict(), task.meta,
-                                              opt.state_dict(), sched.state_dict(), rng,
-                                              {**metrics, **val}), run_dir,
-                                settings.keep_checkpoints)
-                plot_curves(run_dir / "train.csv", run_dir / "val.csv", run_dir / "loss.png",
-                            f"{task.kind} {task.meta.get('stream', '')}".strip())
-            ddp.barrier(env)
-        bar.update(1)
-    bar.close()
+    feed = step_batches(task.dataset, order, start, total, workers, settings.prefetch,
+                        env.device, settings.seed + 1000 * env.rank + 2)
+    with StopSignals() as stop, contextlib.closing(feed), contextlib.closing(bar):
+        for step, batch in zip(range(start, total), feed, strict=False):
+            batch = to_device(batch, env.device)
+            wrapped.train()
+            with amp.autocast():
+                out = task.step(wrapped, batch)
+            if not torch.isfinite(out.loss):
+                raise InputError(f"{task.kind}: the loss became {float(out.loss.detach())} at step "
+                                 f"{step + 1}; lower the learning rate (--set <model>.optim.lr=...)"
+                                 + ("" if not amp.mixed else " or train with --precision fp32"))
+            opt.zero_grad(set_to_none=True)
+            amp.backward(out.loss)
+            amp.step(opt, model.parameters(), task.optim.grad_clip)
+            sched.step()
+            for k, v in {"loss": float(out.loss.detach()), **out.metrics}.items():
+                w = out.weights.get(k, 1.0)
+                acc[k] = acc.get(k, 0.0) + v * w  # w = 1: exactly v, as before weights existed
+                weight[k] = weight.get(k, 0.0) + w
+            n_acc += 1
+            done = step + 1
+            last = done == total
+            if done % settings.log_every == 0 or last:
+                metrics = ddp.mean_across({k: v / weight[k] if weight[k] > 0 else math.nan
+                                           for k, v in acc.items()}, env)
+                if "resets" in metrics:  # a count: report the sum over the interval
+                    metrics["resets"] *= n_acc
+                metrics["lr"] = sched.get_last_lr()[0]
+                metrics["sec_per_step"] = (time.perf_counter() - t0) / n_acc
+                if env.is_main:
+                    train_log.append({"step": done, **metrics})
+                    bar.set_postfix(loss=f"{metrics['loss']:.4f}")
+                acc, weight, n_acc, t0 = {}, {}, 0, time.perf_counter()
+            if task.evaluate is not None and (done % settings.val_every == 0 or last):
+                if env.is_main:
+                    val = _evaluate(task, model)
+                    val_log.append({"step": done, **val})
+                ddp.barrier(env)
+            checkpointed = done % settings.ckpt_every == 0 or last
+            if checkpointed:
+                saved = _checkpoint(task, done, model, opt, sched, amp, {**metrics, **val},
+                                    run_dir, settings, env) or saved
+            bar.update(1)
+            if stop.agreed(env.world_size, env.device):
+                if not checkpointed:
+                    saved = _checkpoint(task, done, model, opt, sched, amp, {**metrics, **val},
+                                        run_dir, settings, env) or saved
+                raise Preempted(stop.received, done, total, saved)
     if start >= total and env.is_main:
         print(f"note: {run_dir} is already at step {start} of {total}; nothing to do "
               "(raise --steps to train further)", file=sys.stderr)
     return TrainResult(run_dir, max(start, total), saved, metrics, val, model)
 
 
+def _checkpoint(task: TrainTask, done: int, model: nn.Module, opt, sched, amp: Precision,
+                metrics: dict[str, float], run_dir: Path, settings: LoopSettings,
+                env: ddp.DistEnv) -> Path | None:
+    """Every rank's RNG states to rank 0, which writes the checkpoint and the plot; the
+    path on rank 0, None elsewhere."""
+    rng = ddp.gather_objects(ck.capture_rng(), env)
+    path = None
+    if env.is_main:
+        path = ck.save(ck.Checkpoint(task.kind, done, model.state_dict(), task.meta,
+                                     opt.state_dict(), sched.state_dict(), rng, metrics,
+                                     scaler=amp.state_dict()), run_dir, settings.keep_checkpoints)
+        plot_curves(run_dir / "train.csv", run_dir / "val.csv", run_dir / "loss.png",
+                    f"{task.kind} {task.meta.get('stream', '')}".strip())
+    ddp.barrier(env)
+    return path
+
+
 def _restore(path: Path, task: TrainTask, model: nn.Module, opt, sched,
-             env: ddp.DistEnv) -> int:
+             env: ddp.DistEnv, amp: Precision) -> int:
     c = ck.load(path, map_location=env.device)
     if c.kind != task.kind:
         raise InputError(f"{path}: is a {c.kind!r} checkpoint, not {task.kind!r}; "
@@ -268,6 +314,7 @@ def _restore(path: Path, task: TrainTask, model: nn.Module, opt, sched,
     opt.load_state_dict(c.optimizer)
     sched.load_state_dict(c.scheduler)
     sched.lr_lambdas = [lr_lambda(task.optim)]  # --steps may have changed the horizon
+    amp.load_state_dict(c.scaler)  # fp16's loss scale (nothing for fp32/bf16)
     if c.rng:
         ck.restore_rng(c.rng[env.rank] if env.rank < len(c.rng) else c.rng[0])
     return c.step

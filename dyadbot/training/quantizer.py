@@ -59,6 +59,14 @@ class EMAQuantizer(nn.Module):
         return F.embedding(indices, self.codebook).permute(0, 2, 1)
 
     def forward(self, z: torch.Tensor) -> QuantOut:
+        if torch.is_autocast_enabled(z.device.type):  # mixed precision (loop.py, --precision)
+            # nearest codes, EMA sums and the commitment loss in float32: bf16 distances
+            # would pick wrong codes, and the float32 buffers cannot add 16-bit sums
+            with torch.autocast(z.device.type, enabled=False):
+                return self._quantize(z.float())
+        return self._quantize(z)
+
+    def _quantize(self, z: torch.Tensor) -> QuantOut:
         b, c, n = z.shape
         flat = z.permute(0, 2, 1).reshape(-1, c)
         resets = 0
