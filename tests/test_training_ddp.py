@@ -53,3 +53,14 @@ def test_torchrun_trains_the_split_transformer(tmp_path):
     c = ck.load(tmp_path / "t")
     assert c.step == 4 and len(c.rng) == 2 and c.meta["config"]["ablation"] == "split"
     assert proc.stdout.count("transformer: step 4") == 1
+
+
+def test_each_process_finds_its_gpu():
+    """cuda:LOCAL_RANK among the node's GPUs, cuda:0 when a process sees only its own."""
+    from dyadbot.errors import InputError
+    from dyadbot.training.ddp import local_gpu
+
+    assert local_gpu(3, 8) == 3
+    assert local_gpu(3, 1) == 0  # SLURM --gpus-per-task=1
+    with pytest.raises(InputError, match="LOCAL_RANK 3 but this process sees 2 GPUs"):
+        local_gpu(3, 2)

@@ -6,8 +6,9 @@
     amp.backward(out.loss)                   # scaled for fp16 (GradScaler), plain otherwise
     amp.step(opt, params, grad_clip)         # unscale, clip, step, update the scale
 
-Parameters, optimiser state and the EMA codebook stay float32; only the matmuls and
-convolutions of the forward (and so of the backward) run in 16 bits. fp32 is the plain path
+Parameters, optimiser state and the EMA codebook stay float32; autocast computes the
+matmuls and convolutions (and what follows them element-wise) in 16 bits, forward and so
+backward, and layer norms, softmax and the losses in float32. fp32 is the plain path
 of before (no autocast context, no scaler), so a CPU run gives exactly the bytes it always
 did. bf16 and fp16 also run on CPU (slow; the tests use them to exercise the code path).
 fp16 needs loss scaling: its GradScaler's state is checkpointed, so a resumed fp16 run
@@ -33,17 +34,23 @@ class PrecisionError(InputError):
 
 
 def resolve(name: str, device: torch.device) -> str:
-    """'auto' → bf16 on a CUDA GPU that supports it, fp16 on an older one, fp32 on CPU."""
+    """'auto' → bf16 on a CUDA GPU that computes it natively (compute capability 8.0 and
+    later: A100, H100, RTX 30xx…), fp16 on an older one, fp32 on CPU."""
     if name not in CHOICES:
         raise PrecisionError(f"--precision {name!r}: use one of {', '.join(CHOICES)}")
     if name != "auto":
-        if name == "bf16" and device.type == "cuda" and not torch.cuda.is_bf16_supported():
+        if name == "bf16" and device.type == "cuda" and not native_bf16(device):
             raise PrecisionError(f"--precision bf16: {torch.cuda.get_device_name(device)} has no "
-                                 "bfloat16; use --precision fp16 (or auto)")
+                                 "native bfloat16; use --precision fp16 (or auto)")
         return name
     if device.type != "cuda":
         return "fp32"
-    return "bf16" if torch.cuda.is_bf16_supported() else "fp16"
+    return "bf16" if native_bf16(device) else "fp16"
+
+
+def native_bf16(device: torch.device) -> bool:
+    """Whether this CUDA device has bfloat16 tensor cores (not emulated in float32)."""
+    return bool(torch.version.hip) or torch.cuda.get_device_properties(device).major >= 8
 
 
 @dataclass
