@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from beat2_data import BEAT2_NPZ
+from importer_fixtures import T, rand, show_clip, write_beat2, write_pickle
 from scipy.spatial.transform import Rotation
 
 from dyadbot import smplx_layout as L
@@ -23,12 +24,6 @@ from dyadbot.mirror import mirror_motion, mirror_poses, mirror_trans
 from dyadbot.motion import DyadMotion
 
 BEAT2_CLIP = BEAT2_NPZ
-T = 6
-RNG = np.random.default_rng(7)
-
-
-def rand(*shape: int) -> np.ndarray:
-    return RNG.uniform(-0.5, 0.5, size=shape)
 
 
 def cols(*names: str) -> np.ndarray:
@@ -38,31 +33,6 @@ def cols(*names: str) -> np.ndarray:
 def root_angle(m: DyadMotion) -> np.ndarray:
     """Rotation angle of the root in every frame."""
     return Rotation.from_rotvec(m.poses[0][:, L.pose_columns(L.GLOBAL)]).magnitude()
-
-
-# --- writers of valid files ------------------------------------------------------------------
-def write_beat2(path: Path, **override) -> Path:
-    data = dict(poses=rand(T, 165).astype(np.float32), expressions=rand(T, 100), trans=rand(T, 3),
-                betas=rand(300).astype(np.float32), mocap_frame_rate=np.int32(30),
-                model=np.array("smplx2020"), gender=np.array("neutral"))
-    data.update(override)
-    np.savez(path, **data)
-    return path
-
-
-def show_clip(**override) -> dict:
-    clip = dict(global_orient=np.tile([np.pi, 0.0, 0.0], (T, 1)), body_pose_axis=rand(T, 21, 3),
-                jaw_pose=rand(T, 3), leye_pose=rand(T, 3), reye_pose=rand(T, 3),
-                expression=rand(T, 100), transl=rand(T, 3), betas=rand(300),
-                left_hand_pose=rand(T, 12), right_hand_pose=rand(T, 12), batch_size=T,
-                width=1280, height=720, pose_embedding=rand(T, 32))
-    clip.update(override)
-    return clip
-
-
-def write_pickle(path: Path, obj: object) -> Path:
-    path.write_bytes(pickle.dumps(obj))
-    return path
 
 
 # --- BEAT2 ---------------------------------------------------------------------------------

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from bad_inputs import write_trajectory
-from test_importers import show_clip, write_beat2, write_pickle
+from importer_fixtures import show_clip, write_beat2, write_pickle
 from view_fixtures import RUN_SECONDS, make_run_folder
 
 from dyadbot.cli.main import main
