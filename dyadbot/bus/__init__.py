@@ -9,6 +9,7 @@ package per vendor, found by `vendors.registry.vendor_for(protocol)`.
 Public API:
     play_trajectory(traj, ports, robots=None, options=None) -> PlayReport
     PlayOptions, PlayReport, StreamSettings
+    stop_on_signals(control)  (SIGINT/SIGTERM → hold, then torque off; also used by the live loop)
     open_robot(robot, port) -> RobotBus;  record_trajectory(robot_bus, fps=..., duration=...)
     scan_port(port, ...) -> list[FoundServo]
     BusEmulator, FaultPlan  (dyadbot.bus.emulator)
@@ -33,11 +34,12 @@ from dyadbot.bus.errors import (
 from dyadbot.bus.play import PlayOptions, PlayReport, play_trajectory
 from dyadbot.bus.record import record_trajectory
 from dyadbot.bus.scan import FoundServo, scan_port
+from dyadbot.bus.signals import stop_on_signals
 from dyadbot.bus.streamer import StreamSettings
 
 __all__ = [
     "BusError", "BusFault", "BusLost", "BusProcessDied", "Calibration", "CalibrationError", "FoundServo",
     "PlayOptions", "PlayReport", "PortBusyError", "PortNotFoundError", "RobotBus", "ServoMismatchError", "StreamSettings",
     "TrajectoryMismatchError", "load_calibration", "open_robot", "play_trajectory", "record_trajectory",
-    "save_calibration", "scan_port",
+    "save_calibration", "scan_port", "stop_on_signals",
 ]

@@ -13,8 +13,6 @@ one turns torque off itself.
 
 from __future__ import annotations
 
-import contextlib
-import signal
 import sys
 import threading
 from collections.abc import Mapping, Sequence
@@ -26,7 +24,8 @@ from dyadbot.bus.connect import AUTO
 from dyadbot.bus.errors import BusError, TrajectoryMismatchError
 from dyadbot.bus.sampling import ticks_from_track, track_positions
 from dyadbot.bus.session import SessionSpec, TrajectoryPlan
-from dyadbot.bus.stop import HOLD, REST, StopControl
+from dyadbot.bus.signals import stop_on_signals
+from dyadbot.bus.stop import HOLD, REST
 from dyadbot.bus.streamer import RobotResult, StreamSettings
 from dyadbot.bus.telemetry import TelemetryWriter, status_line
 from dyadbot.reachy.address import is_daemon_address
@@ -172,7 +171,7 @@ def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
     client = None
     try:
         client = BusClient(spec)
-        with _signals(client.control, opts.handle_signals):
+        with stop_on_signals(client.control, opts.handle_signals):
             client.open()
             if client.control.interrupted:  # Ctrl-C while the buses were verified: nothing moves
                 return PlayReport({}, interrupted=True, stop_reason=client.control.reason,
@@ -243,27 +242,3 @@ def _write_summaries(writer: TelemetryWriter, client: BusClient | None) -> None:
         writer.try_write({"type": "summary", "robot": name, "completed": r.completed,
                           "fault": r.fault, "stop_mode": r.stop_mode, "stop_reason": r.stop_reason,
                           "torque_off": r.torque_off, "unanswered": r.unanswered, **r.telemetry, **r.bus})
-
-
-@contextlib.contextmanager
-def _signals(control: StopControl, enabled: bool):
-    """SIGINT and SIGTERM → hold (brake to a standstill), then torque off: safe within 0.5 s,
-    with no second Ctrl-C. Restored afterwards."""
-    if not enabled or threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def on_int(signum, frame):
-        control.interrupted = True
-        control.request(HOLD, "interrupted (Ctrl-C)")
-
-    def on_term(signum, frame):
-        control.interrupted = True
-        control.request(HOLD, "terminated (SIGTERM)")
-
-    old = {sig: signal.signal(sig, h) for sig, h in ((signal.SIGINT, on_int), (signal.SIGTERM, on_term))}
-    try:
-        yield
-    finally:
-        for sig, h in old.items():
-            signal.signal(sig, h)

@@ -35,6 +35,18 @@ class StopControl:
         if self.stop_others_on_fault:
             self.request(HOLD, f"fault on {robot}")
 
+    def interrupt(self, reason: str) -> None:
+        """The run was interrupted (a signal, an exception in the supervisor): hold."""
+        self.interrupted = True
+        self.request(HOLD, reason)
+
+    def stop_for(self, source: str, message: str) -> None:
+        """A fault of the run itself rather than of one robot (`source`: "telemetry", ...):
+        recorded as the run's fault, and every robot holds with `message` as the reason."""
+        with self._lock:
+            self.faults.setdefault(source, message)
+        self.request(HOLD, message)
+
     @property
     def first_fault(self) -> str | None:
         return next(iter(self.faults.values()), None)

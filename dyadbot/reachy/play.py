@@ -16,8 +16,9 @@ import time
 from collections.abc import Mapping
 from dataclasses import replace
 
-from dyadbot.bus.play import PlayOptions, PlayReport, _signals
+from dyadbot.bus.play import PlayOptions, PlayReport
 from dyadbot.bus.sampling import ticks_from_track, track_positions
+from dyadbot.bus.signals import stop_on_signals
 from dyadbot.bus.stop import HOLD, REST
 from dyadbot.bus.telemetry import TelemetryWriter, status_line
 from dyadbot.reachy.driver import DAEMON_RATE_HZ, TaskPlan
@@ -41,7 +42,7 @@ def play_on_daemons(traj: Trajectory, units: Mapping[str, tuple[int, RobotDescri
     writer = TelemetryWriter(opts.telemetry_path) if opts.telemetry_path else None  # before anything moves
     control = session.control
     try:
-        with _signals(control, opts.handle_signals):
+        with stop_on_signals(control, opts.handle_signals):
             session.open()
             if control.interrupted:  # Ctrl-C while the daemons were reached: nothing moved
                 return PlayReport({}, interrupted=True, stop_reason=control.reason, warnings=session.warnings)
