@@ -13,6 +13,7 @@ soft stop (ease to rest, or brake and hold) and torque off (and the Bus Watchdog
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -112,6 +113,25 @@ class RobotResult:
     bus: dict = field(default_factory=dict)
     error: BaseException | None = None
     warnings: list[str] = field(default_factory=list)
+
+
+@dataclass(slots=True)
+class _LoopState:
+    """What the control loop carries from tick to tick."""
+
+    k: int = 0  # this tick
+    ahead: tuple | None = None  # (tick, limiter state before it, command, goals): the next tick's, early
+    # the stop in progress: REST or HOLD, the tick it began, its move, when a rest stops settling
+    stop_mode: str | None = None
+    stop_k0: int = 0
+    stop_pos: np.ndarray | None = None
+    stop_vel: np.ndarray | None = None
+    settle_until: float | None = None
+    # the replies: the last good read, failed reads in a row, a fault found, round-robin health
+    last_ok: float = 0.0
+    failed_in_a_row: int = 0
+    faulted: bool = False
+    health_k: int = 0
 
 
 class RobotStreamer:
@@ -242,110 +262,128 @@ class RobotStreamer:
         return res
 
     def _loop(self, clock: DeadlineClock, plan: Plan, q_start: np.ndarray) -> None:
-        s, res = self.settings, self.result
+        """One tick per period until the stop is done: wait for the tick, aim, command, write
+        (goals and read request together), then read the replies and check for faults."""
         self.limiter.reset(q_start)
-        stop_mode: str | None = None
-        stop_pos = stop_vel = None
-        stop_k0 = 0
-        settle_until = None
-        last_ok = time.monotonic()
-        failed_in_a_row = 0
-        faulted = False
-        health_k = 0
-        ahead = None  # (tick, limiter state before it, command, goals): the next tick's, early
-        k = 0
-
-        def step_ahead() -> None:
-            nonlocal ahead
-            nxt = k + 1
-            if stop_mode is None and self.control.mode is None and not plan.ended(nxt):
-                state = self.limiter.state()
-                cmd = self.limiter.step(*plan.target(nxt))
-                ahead = (nxt, state, cmd, self._goals(cmd))
+        st = _LoopState(last_ok=time.monotonic())
+        step_ahead = functools.partial(self._step_ahead, plan, st)
         while True:
-            k_run, t_start = clock.wait(k)
-            late = t_start - clock.deadline(k)
-            if k_run > k:
-                self.stats.missed += k_run - k
-                self.stats.skipped += k_run - k
-            elif late > 0.5 * clock.dt:
-                self.stats.missed += 1  # ran, but more than half a period late
-            k = k_run
-            self.stats.starts.append(t_start)
-            self.stats.lateness.append(max(0.0, t_start - clock.deadline(k)))
-
-            # what to aim at
-            wanted = self.control.mode if not faulted else HOLD
-            early = ahead if ahead is not None and ahead[0] == k and stop_mode is None and wanted is None else None
-            if ahead is not None and early is None:
-                self.limiter.restore(ahead[1])  # the early command is void: undo its step
-            ahead = None
-            if stop_mode is None and wanted is None and plan.ended(k):
-                res.completed = True
-                wanted = REST
-                res.stop_reason = "end of trajectory"
-            if wanted is not None and (stop_mode is None or (wanted == HOLD and stop_mode == REST)):
-                stop_mode, stop_k0 = wanted, k
-                res.stop_mode = stop_mode
-                res.stop_reason = res.stop_reason or self.control.reason or "stop requested"
-                stop_pos, stop_vel = self._stop_plan(stop_mode)
-                settle_until = None
-            if stop_mode is None:
-                target, velocity = plan.target(k)
-            elif k - stop_k0 < len(stop_pos):
-                target, velocity = stop_pos[k - stop_k0], stop_vel[k - stop_k0]
-            else:  # the stop move is over: hold its last point
-                target, velocity = stop_pos[-1], None
-
+            self._wait_tick(clock, st)
+            early = self._aim(plan, st)
+            target, velocity = self._target(plan, st)
             # the early command (and its packet) was made last tick while the replies were on the wire
             if early is not None:
                 cmd, goals = early[2], early[3]
             else:
                 cmd = self.limiter.step(target, velocity)
                 goals = self._goals(cmd)
-            if s.keep_commands:
-                res.commands.append(cmd)
-            res.ticks += 1
+            if self.settings.keep_commands:
+                self.result.commands.append(cmd)
+            self.result.ticks += 1
 
-            done = False
-            if stop_mode is not None and k - stop_k0 >= len(stop_pos) - 1 and self.limiter.at_rest:
-                if settle_until is None:
-                    settle_until = time.monotonic() + s.settle_s
-                done = stop_mode == HOLD or time.monotonic() >= settle_until or self._settled(stop_pos[-1])
+            done = self._stop_done(st)
             # goals and the read request leave together, in one write
-            sent_at = self._write_goals(goals, read=not (faulted or done))
-            if stop_mode is None:
-                plan.sent(k, sent_at)
+            sent_at = self._write_goals(goals, read=not (st.faulted or done))
+            if st.stop_mode is None:
+                plan.sent(st.k, sent_at)
             if done:
                 return
-
-            if not faulted:
-                if self._read_present(clock, k, step_ahead, sent_at):
-                    last_ok, failed_in_a_row = time.monotonic(), 0
-                    if self._off_track is not None:
-                        faulted = True
-                        self._fault(self._tracking_fault(*self._off_track))
-                else:
-                    failed_in_a_row += 1
-                    # persistent: for fault_after_s and on several ticks (a host that stalled
-                    # this process, then one unlucky read, is not a bus fault)
-                    if failed_in_a_row >= FAULT_MIN_READS and time.monotonic() - last_ok > s.fault_after_s:
-                        faulted = True
-                        self._fault(self._diagnose())
-                # alarms ride on every reply's error byte; a flagged servo is confirmed by a
-                # direct read (which also names the alarm); `health_every` adds round-robin reads
-                suspects = self._flagged[:1]
-                if not suspects and s.health_every and k % s.health_every == 0:
-                    suspects = [self.ids[health_k % len(self.ids)]]
-                    health_k += 1
-                for sid in suspects if not faulted else ():
-                    alarm = self._check_health(sid)
-                    if alarm:
-                        faulted = True
-                        self._fault(alarm)
-                self._flagged = []
+            if not st.faulted:
+                self._check_replies(clock, st, step_ahead, sent_at)
             self._last_cmd = cmd
-            k += 1
+            st.k += 1
+
+    def _wait_tick(self, clock: DeadlineClock, st: _LoopState) -> None:
+        """Wait for tick `st.k` (or the one the clock has reached: skipped ticks are missed)."""
+        k = st.k
+        k_run, t_start = clock.wait(k)
+        late = t_start - clock.deadline(k)
+        if k_run > k:
+            self.stats.missed += k_run - k
+            self.stats.skipped += k_run - k
+        elif late > 0.5 * clock.dt:
+            self.stats.missed += 1  # ran, but more than half a period late
+        st.k = k = k_run
+        self.stats.starts.append(t_start)
+        self.stats.lateness.append(max(0.0, t_start - clock.deadline(k)))
+
+    def _aim(self, plan: Plan, st: _LoopState):
+        """What this tick aims at: keeps last tick's early command if it still holds (else
+        undoes its limiter step), and starts or escalates a stop (requested, a fault, the
+        plan's end). Returns the early (tick, state, command, goals), or None."""
+        res = self.result
+        wanted = self.control.mode if not st.faulted else HOLD
+        ahead = st.ahead
+        early = ahead if ahead is not None and ahead[0] == st.k and st.stop_mode is None and wanted is None else None
+        if ahead is not None and early is None:
+            self.limiter.restore(ahead[1])  # the early command is void: undo its step
+        st.ahead = None
+        if st.stop_mode is None and wanted is None and plan.ended(st.k):
+            res.completed = True
+            wanted = REST
+            res.stop_reason = "end of trajectory"
+        if wanted is not None and (st.stop_mode is None or (wanted == HOLD and st.stop_mode == REST)):
+            st.stop_mode, st.stop_k0 = wanted, st.k
+            res.stop_mode = st.stop_mode
+            res.stop_reason = res.stop_reason or self.control.reason or "stop requested"
+            st.stop_pos, st.stop_vel = self._stop_plan(st.stop_mode)
+            st.settle_until = None
+        return early
+
+    @staticmethod
+    def _target(plan: Plan, st: _LoopState) -> tuple[np.ndarray, np.ndarray | None]:
+        """The plan's target, or the stop move's point (its last one held once it is over)."""
+        if st.stop_mode is None:
+            return plan.target(st.k)
+        if st.k - st.stop_k0 < len(st.stop_pos):
+            return st.stop_pos[st.k - st.stop_k0], st.stop_vel[st.k - st.stop_k0]
+        return st.stop_pos[-1], None  # the stop move is over: hold its last point
+
+    def _stop_done(self, st: _LoopState) -> bool:
+        """The stop is done: its move is over and the limiter at rest, and then a hold at
+        once, a rest once settled (or after `settle_s`)."""
+        if st.stop_mode is not None and st.k - st.stop_k0 >= len(st.stop_pos) - 1 and self.limiter.at_rest:
+            if st.settle_until is None:
+                st.settle_until = time.monotonic() + self.settings.settle_s
+            return st.stop_mode == HOLD or time.monotonic() >= st.settle_until or self._settled(st.stop_pos[-1])
+        return False
+
+    def _step_ahead(self, plan: Plan, st: _LoopState) -> None:
+        """While the replies are on the wire: the next tick's command and packet, early."""
+        nxt = st.k + 1
+        if st.stop_mode is None and self.control.mode is None and not plan.ended(nxt):
+            state = self.limiter.state()
+            cmd = self.limiter.step(*plan.target(nxt))
+            st.ahead = (nxt, state, cmd, self._goals(cmd))
+
+    def _check_replies(self, clock: DeadlineClock, st: _LoopState, step_ahead, sent_at: float) -> None:
+        """Read the present positions; a joint off track, a persistent read fault or a
+        servo's alarm is a fault."""
+        s = self.settings
+        if self._read_present(clock, st.k, step_ahead, sent_at):
+            st.last_ok, st.failed_in_a_row = time.monotonic(), 0
+            if self._off_track is not None:
+                st.faulted = True
+                self._fault(self._tracking_fault(*self._off_track))
+        else:
+            st.failed_in_a_row += 1
+            # persistent: for fault_after_s and on several ticks (a host that stalled
+            # this process, then one unlucky read, is not a bus fault)
+            if st.failed_in_a_row >= FAULT_MIN_READS and time.monotonic() - st.last_ok > s.fault_after_s:
+                st.faulted = True
+                self._fault(self._diagnose())
+        # alarms ride on every reply's error byte; a flagged servo is confirmed by a
+        # direct read (which also names the alarm); `health_every` adds round-robin reads
+        suspects = self._flagged[:1]
+        if not suspects and s.health_every and st.k % s.health_every == 0:
+            suspects = [self.ids[st.health_k % len(self.ids)]]
+            st.health_k += 1
+        for sid in suspects if not st.faulted else ():
+            alarm = self._check_health(sid)
+            if alarm:
+                st.faulted = True
+                self._fault(alarm)
+        self._flagged = []
 
     def _stop_plan(self, mode: str) -> tuple[np.ndarray, np.ndarray]:
         s = self.settings
