@@ -344,10 +344,11 @@ def test_live_web_keeps_the_present_positions_beside_the_commanded(monkeypatch):
     measured = ~np.isnan(present)
     assert measured.any(axis=1).sum() >= 10, "the page got (almost) no present positions"
     assert not np.array_equal(present[measured], q[measured])  # read back (whole ticks), not the command
-    # where the command stood still over the two samples before (0.1 s), the servo is there
+    # where the command stood still over the four samples before (0.2 s: an emulated servo
+    # that was still moving towards an earlier command has arrived by then), the servo is there
     still = np.zeros_like(measured)
     step = np.abs(np.diff(q, axis=0)) < 0.005
-    still[2:] = step[1:] & step[:-1]
+    still[4:] = step[3:] & step[2:-1] & step[1:-2] & step[:-3]
     settled = measured & still
     assert settled.sum() >= 20, settled.sum()
     assert np.abs(present - q)[settled].max() < 0.03
