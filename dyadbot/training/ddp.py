@@ -78,7 +78,14 @@ def setup(device: str = "auto") -> DistEnv:
 
 
 def teardown(env: DistEnv) -> None:
+    """Leave the process group once every rank is done: a rank that destroyed its group
+    while rank 0 was still writing the last checkpoint aborted at exit now and then
+    ("terminate called without an active exception", 1 run in 6 of the torchrun test)."""
     if env.distributed and dist.is_initialized():
+        try:
+            dist.barrier()
+        except RuntimeError:  # another rank is gone already: nothing left to wait for
+            pass
         dist.destroy_process_group()
 
 
