@@ -7,6 +7,7 @@ Without those variables everything runs in one process. Only rank 0 writes files
 
 from __future__ import annotations
 
+import contextlib
 import os
 from dataclasses import dataclass
 
@@ -82,10 +83,8 @@ def teardown(env: DistEnv) -> None:
     while rank 0 was still writing the last checkpoint aborted at exit now and then
     ("terminate called without an active exception", 1 run in 6 of the torchrun test)."""
     if env.distributed and dist.is_initialized():
-        try:
+        with contextlib.suppress(RuntimeError):  # a rank already gone: nothing to wait for
             dist.barrier()
-        except RuntimeError:  # another rank is gone already: nothing left to wait for
-            pass
         dist.destroy_process_group()
 
 
