@@ -7,9 +7,15 @@ Requests only escalate: "rest" (ease to the rest pose, then torque off) can beco
 from __future__ import annotations
 
 import threading
+import time
 
 REST, HOLD = "rest", "hold"
 _RANK = {None: 0, REST: 1, HOLD: 2}
+
+
+def escalates(current: str | None, wanted: str | None) -> bool:
+    """Whether `wanted` starts a stop (none runs yet) or turns a rest into a hold."""
+    return _RANK[wanted] > _RANK[current]
 
 
 class StopControl:
@@ -23,7 +29,7 @@ class StopControl:
 
     def request(self, mode: str, reason: str) -> None:
         with self._lock:
-            if _RANK[mode] > _RANK[self.mode]:
+            if escalates(self.mode, mode):
                 self.mode = mode
                 if not self.reason:
                     self.reason = reason
@@ -34,6 +40,17 @@ class StopControl:
             self.faults.setdefault(robot, message)
         if self.stop_others_on_fault:
             self.request(HOLD, f"fault on {robot}")
+
+    def robot_fault(self, robot: str, message: str, result) -> None:
+        """A robot's streamer found a persistent fault: worded for --no-stop-other (only this
+        robot stops), kept as the robot's first fault in its `result` (a RobotResult), and
+        recorded here (`fault`)."""
+        if not self.stop_others_on_fault:
+            message = message.replace("the robots were stopped", f"{robot} was stopped (the other robot goes on)")
+        if result.fault is None:
+            result.fault = message
+            result.fault_time = time.monotonic()
+        self.fault(robot, message)
 
     def interrupt(self, reason: str) -> None:
         """The run was interrupted (a signal, an exception in the supervisor): hold."""

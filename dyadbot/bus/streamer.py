@@ -27,7 +27,7 @@ from dyadbot.bus.errors import BusError, BusFault, BusLost
 from dyadbot.bus.limiter import Limiter
 from dyadbot.bus.present import PresentRead
 from dyadbot.bus.profile import min_jerk, min_jerk_duration
-from dyadbot.bus.stop import HOLD, REST, StopControl
+from dyadbot.bus.stop import HOLD, REST, StopControl, escalates
 from dyadbot.bus.telemetry import TickStats
 from dyadbot.bus.ticklink import TickLink
 from dyadbot.bus.timerslack import request_realtime, tighten_timer_slack
@@ -295,17 +295,7 @@ class RobotStreamer:
 
     def _wait_tick(self, clock: DeadlineClock, st: _LoopState) -> None:
         """Wait for tick `st.k` (or the one the clock has reached: skipped ticks are missed)."""
-        k = st.k
-        k_run, t_start = clock.wait(k)
-        late = t_start - clock.deadline(k)
-        if k_run > k:
-            self.stats.missed += k_run - k
-            self.stats.skipped += k_run - k
-        elif late > 0.5 * clock.dt:
-            self.stats.missed += 1  # ran, but more than half a period late
-        st.k = k = k_run
-        self.stats.starts.append(t_start)
-        self.stats.lateness.append(max(0.0, t_start - clock.deadline(k)))
+        st.k = self.stats.wait_tick(clock, st.k)
 
     def _aim(self, plan: Plan, st: _LoopState):
         """What this tick aims at: keeps last tick's early command if it still holds (else
@@ -322,7 +312,7 @@ class RobotStreamer:
             res.completed = True
             wanted = REST
             res.stop_reason = "end of trajectory"
-        if wanted is not None and (st.stop_mode is None or (wanted == HOLD and st.stop_mode == REST)):
+        if escalates(st.stop_mode, wanted):
             st.stop_mode, st.stop_k0 = wanted, st.k
             res.stop_mode = st.stop_mode
             res.stop_reason = res.stop_reason or self.control.reason or "stop requested"
@@ -504,12 +494,7 @@ class RobotStreamer:
 
     # --- stopping -----------------------------------------------------------------------------------
     def _fault(self, message: str) -> None:
-        if not self.control.stop_others_on_fault:  # --no-stop-other: only this robot stopped
-            message = message.replace("the robots were stopped", f"{self.name} was stopped (the other robot goes on)")
-        if self.result.fault is None:
-            self.result.fault = message
-            self.result.fault_time = time.monotonic()
-        self.control.fault(self.name, message)
+        self.control.robot_fault(self.name, message, self.result)
 
     def _emergency_hold(self) -> None:
         """After an exception: hold the last goal (no new motion) before torque goes off."""

@@ -27,6 +27,20 @@ class TickStats:
     reads_failed: int = 0
     read_retries: int = 0
 
+    def wait_tick(self, clock, k: int) -> int:
+        """Wait on `clock` (a `DeadlineClock`) for tick `k` and count it: ticks the clock had
+        to skip are missed, and so is a tick that starts over half a period late. Returns
+        the tick that runs (k, or a later one)."""
+        k_run, t_start = clock.wait(k)
+        if k_run > k:
+            self.missed += k_run - k
+            self.skipped += k_run - k
+        elif t_start - clock.deadline(k) > 0.5 * clock.dt:
+            self.missed += 1  # ran, but more than half a period late
+        self.starts.append(t_start)
+        self.lateness.append(max(0.0, t_start - clock.deadline(k_run)))
+        return k_run
+
     def window(self, first: int = 0) -> dict:
         """Figures over ticks `first`.. (0 = the whole run)."""
         # copies (slices) only: the control thread keeps appending while another thread reads

@@ -31,7 +31,7 @@ from dyadbot.bus.clock import DeadlineClock
 from dyadbot.bus.errors import BusFault
 from dyadbot.bus.limiter import Limiter
 from dyadbot.bus.profile import min_jerk, min_jerk_duration
-from dyadbot.bus.stop import HOLD, REST, StopControl
+from dyadbot.bus.stop import HOLD, REST, StopControl, escalates
 from dyadbot.bus.streamer import RobotResult, StreamSettings
 from dyadbot.bus.telemetry import TickStats
 from dyadbot.bus.timerslack import tighten_timer_slack
@@ -204,16 +204,7 @@ class DaemonRobot:
         a_prev = self.antennas.q.copy()  # the antennas' last target (its velocity feeds the limiter forward)
         k = 0
         while True:
-            k_run, t_start = clock.wait(k)
-            late = t_start - clock.deadline(k)
-            if k_run > k:
-                self.stats.missed += k_run - k
-                self.stats.skipped += k_run - k
-            elif late > 0.5 * clock.dt:
-                self.stats.missed += 1
-            k = k_run
-            self.stats.starts.append(t_start)
-            self.stats.lateness.append(max(0.0, t_start - clock.deadline(k)))
+            k = self.stats.wait_tick(clock, k)
             self.stream.check()
 
             wanted = self.control.mode if not faulted else HOLD
@@ -221,7 +212,7 @@ class DaemonRobot:
                 res.completed = True
                 wanted = REST
                 res.stop_reason = "end of trajectory"
-            if wanted is not None and (stop_mode is None or (wanted == HOLD and stop_mode == REST)):
+            if escalates(stop_mode, wanted):
                 stop_mode, stop_k0 = wanted, k
                 res.stop_mode = stop_mode
                 res.stop_reason = res.stop_reason or self.control.reason or "stop requested"
@@ -306,12 +297,7 @@ class DaemonRobot:
 
     # --- stopping -------------------------------------------------------------------------------------
     def _fault(self, message: str) -> None:
-        if not self.control.stop_others_on_fault:
-            message = message.replace("the robots were stopped", f"{self.name} was stopped (the other robot goes on)")
-        if self.result.fault is None:
-            self.result.fault = message
-            self.result.fault_time = time.monotonic()
-        self.control.fault(self.name, message)
+        self.control.robot_fault(self.name, message, self.result)
 
     def _finish(self) -> None:
         res = self.result
