@@ -112,3 +112,68 @@ def test_trained_vq_round_trips_through_codes(trained):
     idx = vq.encode(x)
     assert idx.shape == (2, 8) and idx.dtype == torch.int64
     assert vq.decode(idx).shape == (2, 32, vq.dim)
+
+
+def test_one_level_tokenizer_keeps_the_plain_state():
+    """`vq.levels = 1` (every shipped model) has no residual codebooks: checkpoints of the
+    plain tokenizer load unchanged and level 0 is the whole code."""
+    from dyadbot.training.vqvae import MotionVQVAE
+
+    cfg = load_config("tiny").vq
+    vq = MotionVQVAE(12, cfg)
+    assert not any(k.startswith("residual.") for k in vq.state_dict())
+    x = torch.randn(2, 16, 12)
+    levels = vq.encode_levels(x)
+    assert levels.shape == (2, 16 // cfg.window, 1)
+    assert torch.equal(levels[..., 0], vq.encode(x))
+    assert torch.equal(vq.decode(levels), vq.decode(vq.encode(x)))
+
+
+@pytest.fixture(scope="module")
+def trained_residual(tmp_path_factory):
+    cfg = load_config("tiny", ["vq.optim.steps=300", "val_every=300", "ckpt_every=300",
+                               "vq.levels=3"])
+    clips = toy_clips(5, 8.0, seed=10, audio=False)
+    run_dir = tmp_path_factory.mktemp("rvq") / "speaker_body"
+    return run(cfg, clips, "speaker_body", run_dir, LoopSettings.of(cfg, progress=False)), run_dir
+
+
+def test_each_residual_level_reconstructs_held_out_motion_better(trained_residual):
+    result, run_dir = trained_residual
+    val = result.val
+    # decoded from its first 1, 2 and all 3 levels: each level takes error away
+    assert val["val_ratio"] < val["val_ratio_l2"] < val["val_ratio_l1"], val
+    assert val["val_ratio"] < 0.97 * val["val_ratio_l1"], val
+    rows = read_curve(run_dir / "train.csv")
+    assert {"perplexity_l1", "perplexity_l2"} <= set(rows[-1])
+    assert all(r["perplexity_l2"] > 1 for r in rows[-3:])  # the last level's codes are in use
+
+
+def test_residual_tokenizer_round_trips_through_all_levels(trained_residual):
+    _, run_dir = trained_residual
+    vq, _ = load_vqvae(run_dir)
+    x = torch.randn(2, 32, vq.dim) * vq.std + vq.mean
+    codes = vq.encode_levels(x)
+    assert codes.shape == (2, 8, 3) and int(codes.max()) < vq.cfg.codebook_size
+    assert torch.equal(codes[..., 0], vq.encode(x))
+    with torch.no_grad():
+        assert torch.allclose(vq.decode(codes), vq(x).recon, atol=1e-5)  # decode = the forward pass
+    with pytest.raises(ValueError, match="4 code levels given; this tokenizer has 3"):
+        vq.decode(torch.zeros(1, 2, 4, dtype=torch.long))
+
+
+def test_transformer_training_and_export_refuse_a_residual_tokenizer(trained_residual, tmp_path):
+    """The chain reads one code a step: a residual tokenizer is refused in one line, never
+    silently cut to its first level."""
+    from dyadbot.errors import InputError
+    from dyadbot.modelformat.parts import TOKEN_ORDER
+    from dyadbot.training import checkpoint as ck
+    from dyadbot.training.export import export_vqvae
+    from dyadbot.training.train_transformer import load_vqs
+
+    _, run_dir = trained_residual
+    with pytest.raises(InputError, match=r"residual tokenizer \(vq.levels = 3\); the chain transformer"):
+        load_vqs(dict.fromkeys(TOKEN_ORDER, run_dir))
+    with pytest.raises(InputError, match="the exported model reads one code a step"):
+        export_vqvae(ck.load(run_dir), tmp_path)
+    assert not any(tmp_path.iterdir())

@@ -68,6 +68,9 @@ class VQConfig:
     # the body's 78 columns and small next to the arms, and with weight 1 the round trip
     # shrank a listener's nod from 0.123 rad to 0.007 rad (docs/evaluation.md)
     head_weight: float = 3.0
+    # residual codebooks a step (decision 23): level k quantises what levels 0..k-1 left of
+    # the encoder's output; 1 is the plain one-code-a-step tokenizer every shipped model uses
+    levels: int = 1
     seq_len: int = 64  # frames per training window
     hop: int = 8  # frames between training windows
     optim: OptimConfig = field(default_factory=lambda: OptimConfig(steps=2000, lr=1e-3))
@@ -84,6 +87,7 @@ class VQConfig:
         _require(0 < self.decay < 1, f"vq.decay must be in (0, 1), got {self.decay}")
         _require(self.beta >= 0 and self.vel_weight >= 0, "vq.beta and vq.vel_weight must be >= 0")
         _require(self.head_weight > 0, f"vq.head_weight must be > 0, got {self.head_weight}")
+        _require(1 <= self.levels <= 16, f"vq.levels must be in 1..16, got {self.levels}")
         self.optim.check("vq.optim")
 
 

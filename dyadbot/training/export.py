@@ -179,9 +179,9 @@ class VQDecoderGraph(nn.Module):
 
 
 def export_vqvae(c: ck.Checkpoint, out: Path) -> ExportPart:
-    from dyadbot.training.train_vqvae import codebook_fingerprint, load_vqvae
+    from dyadbot.training.train_vqvae import codebook_fingerprint, load_vqvae, one_code_a_step
 
-    vq, _ = load_vqvae(c.path)
+    vq = one_code_a_step(load_vqvae(c.path)[0], c.path, "the exported model")
     name, dim, window = c.meta["stream"], int(c.meta["dim"]), vq.cfg.window
     rng = np.random.default_rng(0)
     stats_mean, stats_std = vq.mean.numpy(), vq.std.numpy()

@@ -239,7 +239,7 @@ def _encode(vq, clips, seg: Segment, part: str, n_expr: int) -> np.ndarray:
 
 def load_vqs(paths: Mapping[str, str | Path], device: str = "cpu") -> dict[str, torch.nn.Module]:
     """{stream: VQ-VAE} from checkpoint files or run folders, one per TOKEN_ORDER stream."""
-    from dyadbot.training.train_vqvae import load_vqvae
+    from dyadbot.training.train_vqvae import load_vqvae, one_code_a_step
 
     missing = [s for s in TOKEN_ORDER if s not in paths]
     if missing:
@@ -251,7 +251,7 @@ def load_vqs(paths: Mapping[str, str | Path], device: str = "cpu") -> dict[str, 
         if c.meta.get("stream") != name:
             raise InputError(f"{c.path}: is the VQ-VAE of {c.meta.get('stream')!r}, "
                              f"not of {name!r}")
-        out[name] = model
+        out[name] = one_code_a_step(model, c.path, "the chain transformer")
     return out
 
 

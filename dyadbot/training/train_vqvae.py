@@ -95,9 +95,14 @@ def evaluate_vq(model: MotionVQVAE, x: torch.Tensor) -> dict[str, float]:
     counts = torch.bincount(idx, minlength=model.cfg.codebook_size).double()
     p = counts / counts.sum()
     perplexity = float(torch.exp(-(p * torch.log(p.clamp_min(1e-12))).sum()))
-    return {"val_rec_l1": rec, "val_mean_pose_l1": base, "val_ratio": rec / max(base, 1e-12),
-            "val_rec_l1_raw": float((recon - x).abs().mean()), "val_perplexity": perplexity,
-            "val_used": float((counts > 0).double().mean())}
+    out = {"val_rec_l1": rec, "val_mean_pose_l1": base, "val_ratio": rec / max(base, 1e-12),
+           "val_rec_l1_raw": float((recon - x).abs().mean()), "val_perplexity": perplexity,
+           "val_used": float((counts > 0).double().mean())}
+    levels = model.encode_levels(x)
+    for k in range(1, levels.shape[-1]):  # a residual tokenizer decoded from its first k levels
+        rk = (model.decode(levels[..., :k]) - model.mean) / model.std
+        out[f"val_ratio_l{k}"] = float((rk - xn).abs().mean()) / max(base, 1e-12)
+    return out
 
 
 def run(cfg: TrainConfig, clips: Sequence[Clip], stream_name: str, run_dir: Path,
@@ -111,6 +116,16 @@ def codebook_fingerprint(model: MotionVQVAE) -> str:
 
     data = model.quantizer.codebook.detach().cpu().contiguous().numpy().tobytes()
     return hashlib.sha1(data).hexdigest()[:16]
+
+
+def one_code_a_step(vq: MotionVQVAE, path: str | Path, use: str) -> MotionVQVAE:
+    """`vq`, or InputError where it is a residual tokenizer: the chain transformer and the
+    runtime read one code a step (decision 23)."""
+    if vq.cfg.levels > 1:
+        raise InputError(f"{path}: is a residual tokenizer (vq.levels = {vq.cfg.levels}); "
+                         f"{use} reads one code a step, so train it with vq.levels = 1 "
+                         "(residual levels are for measuring capacity, decision 23)")
+    return vq
 
 
 def load_vqvae(path: str | Path, device: str = "cpu") -> tuple[MotionVQVAE, ck.Checkpoint]:

@@ -1,7 +1,9 @@
 """Motion VQ-VAE: 1-D conv encoder (time ÷ window), EMA quantiser, 1-D conv decoder.
 
 One instance per stream (speaker body, speaker hands, listener face, listener body, listener
-hands). Input and output are a part's raw 6D(+expression) features (B, T, D); the model
+hands). With `vq.levels` > 1 the quantiser is residual: level 0 is the plain codebook, and
+each further level quantises what the levels before it left of the encoder's output, so a
+step carries `levels` codes and the decoder reads their sum (decision 23). Input and output are a part's raw 6D(+expression) features (B, T, D); the model
 normalises with the training statistics it holds as buffers, so exported graphs take and
 give raw features. Loss: L1 reconstruction + `vel_weight` × L1 of frame differences +
 β × commitment, all in normalised units; the reconstruction and velocity terms weigh each
@@ -75,7 +77,8 @@ class VQOutput:
     recon: torch.Tensor  # (B, T, D) raw features
     loss: torch.Tensor
     metrics: dict[str, float]
-    indices: torch.Tensor  # (B, T / window)
+    indices: torch.Tensor  # (B, T / window) level 0's codes; all levels: `level_indices`
+    level_indices: torch.Tensor  # (B, T / window, levels)
 
 
 class MotionVQVAE(nn.Module):
@@ -94,31 +97,70 @@ class MotionVQVAE(nn.Module):
         self.encoder = MotionEncoder(dim, cfg)
         self.quantizer = EMAQuantizer(cfg.codebook_size, cfg.code_dim, cfg.decay, cfg.dead_after)
         self.decoder = MotionDecoder(dim, cfg)
+        # levels 1.. of a residual quantiser (none for one code a step, so its state and
+        # random draws are those of the plain tokenizer)
+        self.residual = nn.ModuleList(
+            EMAQuantizer(cfg.codebook_size, cfg.code_dim, cfg.decay, cfg.dead_after)
+            for _ in range(cfg.levels - 1))
+
+    @property
+    def quantizers(self) -> list[EMAQuantizer]:
+        """Level 0 first, then each residual level."""
+        return [self.quantizer, *self.residual]
 
     def latents(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, D) raw features → (B, T / window, code_dim) encoder outputs."""
         return self.encoder(((x - self.mean) / self.std).transpose(1, 2)).permute(0, 2, 1)
 
     def encode(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, T, D) raw features → (B, T / window) code indices (T a multiple of window)."""
+        """(B, T, D) raw features → (B, T / window) level-0 code indices (T a multiple of
+        window)."""
+        return self.encode_levels(x)[..., 0]
+
+    def encode_levels(self, x: torch.Tensor) -> torch.Tensor:
+        """(B, T, D) raw features → (B, T / window, levels) code indices, level 0 first."""
         z = self.latents(x)
         b, n, c = z.shape
-        return self.quantizer.nearest(z.reshape(-1, c)).reshape(b, n)
+        rest, codes = z.reshape(-1, c), []
+        for q in self.quantizers:
+            idx = q.nearest(rest)
+            codes.append(idx)
+            rest = rest - q.codebook[idx]
+        return torch.stack(codes, dim=1).reshape(b, n, len(codes))
 
     def decode(self, indices: torch.Tensor) -> torch.Tensor:
-        """(B, N) code indices → (B, N × window, D) raw features."""
-        y = self.decoder(self.quantizer.lookup(indices)).transpose(1, 2)
+        """(B, N) level-0 codes, or (B, N, L) codes of the first L levels → (B, N × window, D)
+        raw features."""
+        if indices.dim() == 2:
+            indices = indices[..., None]
+        if indices.shape[-1] > len(self.quantizers):
+            raise ValueError(f"{indices.shape[-1]} code levels given; this tokenizer has "
+                             f"{len(self.quantizers)}")
+        z = sum(q.lookup(indices[..., k]) for k, q in enumerate(self.quantizers[:indices.shape[-1]]))
+        y = self.decoder(z).transpose(1, 2)
         return y * self.std + self.mean
 
     def forward(self, x: torch.Tensor) -> VQOutput:
         xn = (x - self.mean) / self.std
-        q = self.quantizer(self.encoder(xn.transpose(1, 2)))
-        yn = self.decoder(q.quantized).transpose(1, 2)
+        z = self.encoder(xn.transpose(1, 2))
+        rest, total, outs = z, torch.zeros_like(z), []
+        for quantizer in self.quantizers:
+            q = quantizer(rest)
+            hard = q.quantized.detach()  # the chosen codes' vectors
+            outs.append(q)
+            total, rest = total + hard, rest - hard
+        quantized = outs[0].quantized if len(outs) == 1 else z + (total - z).detach()
+        yn = self.decoder(quantized).transpose(1, 2)
         rec = ((yn - xn).abs() * self.weights).mean()
         vel = (((yn[:, 1:] - yn[:, :-1]) - (xn[:, 1:] - xn[:, :-1])).abs() * self.weights).mean()
-        loss = rec + self.cfg.vel_weight * vel + self.cfg.beta * q.commit_loss
+        commit = sum(q.commit_loss for q in outs)
+        loss = rec + self.cfg.vel_weight * vel + self.cfg.beta * commit
+        first = outs[0]
         metrics = {"rec_l1": float(rec.detach()), "vel_l1": float(vel.detach()),
-                   "commit": float(q.commit_loss.detach()),
-                   "perplexity": float(q.perplexity), "used": float(q.used_fraction),
-                   "resets": float(q.resets)}
-        return VQOutput(yn * self.std + self.mean, loss, metrics, q.indices)
+                   "commit": float(commit.detach()),
+                   "perplexity": float(first.perplexity), "used": float(first.used_fraction),
+                   "resets": float(sum(q.resets for q in outs))}
+        for k, q in enumerate(outs[1:], start=1):
+            metrics[f"perplexity_l{k}"] = float(q.perplexity)
+        return VQOutput(yn * self.std + self.mean, loss, metrics, first.indices,
+                        torch.stack([q.indices for q in outs], dim=-1))

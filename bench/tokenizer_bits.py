@@ -1,0 +1,145 @@
+"""How many bits a step a tokenizer needs: quantised window codes of a stream, measured.
+
+    python bench/tokenizer_bits.py --data CORPUS [--stream speaker_body] [--steps 3000]
+                                   [--fsq 32x7,64x5,64x7] [--rvq 8] [--plain]
+
+Each variant is a window-linear autoencoder (one linear map of a code window's `vq.window`
+frames to a latent and one back, the shape of a PCA code) trained with the VQ-VAE trainer's
+loss (L1 + velocity L1 in normalised units, the neck and head weighted `vq.head_weight`) on
+the training split of CORPUS, then scored on its validation windows as the trainer scores a
+tokenizer: L1 / mean-pose L1 (issue 10's target <= 0.25). The latent is quantised by
+- `--fsq DxL`: finite scalar quantisation, D dimensions of L levels each (D·log2 L bits);
+- `--rvq N`: a residual EMA quantiser of N 512-code levels (9 bits each; the score is given
+  for the first 1..N levels);
+- `--plain`: not at all (what the autoencoder itself allows).
+Needs the `train` extra (torch). The figures are in docs/decisions.md, decision 23.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+def _windows(clips, segments, stream: str, n_expr: int, seq_len: int) -> np.ndarray:
+    from dyadbot.training.data import stream_windows
+
+    arrays, windows = stream_windows(clips, segments, stream, n_expr, seq_len, seq_len)
+    return np.stack([arrays[s][a - segments[s].start: a - segments[s].start + seq_len]
+                     for s, a in windows]).astype(np.float32)
+
+
+def _model(dim: int, window: int, latent: int, fsq: int, rvq: int):
+    import torch
+    from torch import nn
+
+    from dyadbot.training.quantizer import EMAQuantizer
+
+    class WindowCode(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.enc = nn.Conv1d(dim, latent, window, stride=window)
+            self.dec = nn.ConvTranspose1d(latent, dim, window, stride=window)
+            self.levels = nn.ModuleList(EMAQuantizer(512, latent) for _ in range(rvq))
+
+        def forward(self, x, upto=None):  # (B, D, T) normalised → (B, D, T), commitment
+            z = self.enc(x)
+            if fsq:
+                t = torch.tanh(z) * (fsq - 1) / 2
+                return self.dec((t + (torch.round(t) - t).detach()) / ((fsq - 1) / 2)), 0.0
+            rest, total, commit = z, torch.zeros_like(z), 0.0
+            for q in self.levels[:upto]:
+                out = q(rest)
+                hard = out.quantized.detach()
+                total, rest, commit = total + hard, rest - hard, commit + out.commit_loss
+            return self.dec(z + (total - z).detach() if rvq else z), commit
+
+    return WindowCode()
+
+
+def _train_and_score(name, model, train, val, weights, steps, seed, levels=None) -> str:
+    import torch
+
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, 1e-3, total_steps=steps, pct_start=0.02)
+    gen = torch.Generator().manual_seed(seed)
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        x = train[torch.randint(0, len(train), (32,), generator=gen)]
+        y, commit = model(x.transpose(1, 2))
+        y = y.transpose(1, 2)
+        rec = ((y - x).abs() * weights).mean()
+        vel = (((y[:, 1:] - y[:, :-1]) - (x[:, 1:] - x[:, :-1])).abs() * weights).mean()
+        opt.zero_grad()
+        (rec + vel + 0.25 * commit).backward()
+        opt.step()
+        sched.step()
+    model.eval()
+    scores = []
+    with torch.no_grad():
+        for k in levels or [None]:
+            y = model(val.transpose(1, 2), upto=k)[0].transpose(1, 2)
+            scores.append(float((y - val).abs().mean() / val.abs().mean()))
+    took = time.perf_counter() - t0
+    return f"  {name:34s} " + " ".join(f"{s:.3f}" for s in scores) + f"   ({took:.0f} s)"
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", required=True, type=Path, help="a corpus folder")
+    ap.add_argument("--stream", default="speaker_body")
+    ap.add_argument("--steps", type=int, default=3000)
+    ap.add_argument("--fsq", default="32x7,64x5,64x7", help="DxL list ('' for none)")
+    ap.add_argument("--rvq", type=int, default=0, help="levels of a residual quantiser (0: none)")
+    ap.add_argument("--plain", action="store_true", help="also the unquantised autoencoder")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    import torch
+
+    from dyadbot.modelformat.parts import stream as stream_of
+    from dyadbot.training.config import load_config
+    from dyadbot.training.data import split_clips
+    from dyadbot.training.sources import read_clips
+    from dyadbot.training.train_vqvae import loss_weights
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        cfg = load_config("default")
+        v, part = cfg.vq, stream_of(args.stream).part
+        clips = list(read_clips(args.data))
+        split = split_clips(clips, cfg.val_fraction, cfg.seed)
+        tr = _windows(clips, split.train, args.stream, cfg.n_expr, v.seq_len)
+        va = _windows(clips, split.val, args.stream, cfg.n_expr, v.seq_len)[:512]
+        flat = tr.reshape(-1, tr.shape[-1])
+        mu, sd = flat.mean(0), flat.std(0) + 1e-6
+        train, val = torch.from_numpy((tr - mu) / sd), torch.from_numpy((va - mu) / sd)
+        w = torch.tensor(loss_weights(part, cfg.n_expr, v.head_weight), dtype=torch.float32)
+        weights, dim = w / w.mean(), tr.shape[-1]
+        print(f"{args.data} {args.stream}: window-linear codes of {v.window} frames, {args.steps} "
+              f"steps; L1 / mean-pose L1 on {len(va)} validation windows")
+        variants = []
+        if args.plain:
+            variants.append(("no quantiser, 64 dims", 64, 0, 0, None))
+        for item in filter(None, args.fsq.split(",")):
+            d, lv = (int(x) for x in item.lower().split("x"))
+            variants.append((f"FSQ {d}x{lv} ({d * math.log2(lv):.0f} bits)", d, lv, 0, None))
+        if args.rvq:
+            variants.append((f"RVQ {args.rvq}x512 ({9 * args.rvq} bits), levels 1..{args.rvq}",
+                             64, 0, args.rvq, list(range(1, args.rvq + 1))))
+        for name, latent, fsq, rvq, levels in variants:
+            torch.manual_seed(args.seed)
+            model = _model(dim, v.window, latent, fsq, rvq)
+            print(_train_and_score(name, model, train, val, weights, args.steps, args.seed, levels),
+                  flush=True)
+    finally:
+        torch.set_num_threads(threads)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
