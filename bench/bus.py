@@ -32,8 +32,8 @@ import numpy as np
 from dyadbot.bus.budget import tick_bytes, wire_limit_hz
 from dyadbot.bus.play import PlayOptions, play_trajectory
 from dyadbot.bus.streamer import StreamSettings
-from dyadbot.bus.vendors.registry import vendor_for
 from dyadbot.robot import load_robot
+from dyadbot.servos.registry import vendor_for
 from dyadbot.trajectory import RobotTrack, Trajectory
 
 ROBOTS = ("desk-dxl", "desk-sts")

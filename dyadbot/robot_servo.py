@@ -1,30 +1,28 @@
 """Check a robot.toml against what its servo family can do.
 
-The figures come from the bus's vendor registry (`dyadbot.bus.vendors.registry`, imported
-only to read it): which protocols exist and, per protocol, the control table's encoder
-range, resolution, baud rates, velocity and acceleration register units and ranges, and the
-data-sheet no-load speed per model number. A robot.toml that asks for more than the servo can do is
-refused when the robot loads, naming the field (rules: docs/robot-description.md).
+The figures come from the servo vendors' registry (`dyadbot.servos.registry`, below core;
+the bus reads the same one): which protocols exist and, per protocol, the control table's
+encoder range, resolution, baud rates, velocity and acceleration register units and ranges,
+and the data-sheet no-load speed per model number. A robot.toml that asks for more than the
+servo can do is refused when the robot loads, naming the field (rules:
+docs/robot-description.md).
 """
 
 from __future__ import annotations
 
 from dyadbot.errors import RobotDescriptionError
+from dyadbot.servos.registry import protocols, vendor_for
 
 NO_LOAD_TOLERANCE = 1.02  # data sheets round their speeds; allow 2 % above the table's figure
 
 
 def bus_protocols() -> tuple[str, ...]:
     """The `[bus] protocol` names the shipped servo vendors speak."""
-    from dyadbot.bus.vendors.registry import protocols
-
     return protocols()
 
 
 def servo_table(protocol: str):
     """The `ControlTable` of a bus protocol (an unknown one: UnknownProtocolError)."""
-    from dyadbot.bus.vendors.registry import vendor_for
-
     return vendor_for(protocol).table
 
 

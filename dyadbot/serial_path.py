@@ -1,6 +1,8 @@
 """Tell, without opening it, whether a path can be a serial port.
 
-A serial port is a character device. Memory devices (/dev/null, /dev/zero, /dev/urandom:
+A `--port` value names a serial port (a path) or a Reachy Mini daemon (`daemon://HOST:PORT`,
+parsed by `dyadbot.reachy.address`); `is_daemon_address` tells the two apart, for the bus,
+the Reachy driver and the CLI alike. A serial port is a character device. Memory devices (/dev/null, /dev/zero, /dev/urandom:
 major number 1), regular files and folders are not; opening them as a port fails with
 "Inappropriate ioctl for device", which says nothing useful, so the CLI refuses them first.
 """
@@ -12,6 +14,12 @@ import stat
 
 MEMORY_DEVICE_MAJOR = 1  # Linux: /dev/null, /dev/zero, /dev/full, /dev/random, /dev/urandom
 EXAMPLE = "e.g. /dev/ttyUSB0 or /dev/ttyACM0 (`ls /dev/ttyUSB* /dev/ttyACM*`)"
+DAEMON_SCHEME = "daemon"  # daemon://HOST[:PORT]
+
+
+def is_daemon_address(where: str) -> bool:
+    """Whether a `--port` value names a daemon (`daemon://...`) rather than a serial port."""
+    return str(where).strip().lower().startswith(f"{DAEMON_SCHEME}://")
 
 
 def serial_port_problem(path: str) -> str | None:

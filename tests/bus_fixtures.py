@@ -171,7 +171,7 @@ def emulate_processes(names, *extra: str) -> Iterator[dict[str, str]]:
 def sdk_registers(protocol: str, path: str, ids, names) -> dict[int, dict[str, int | None]]:
     """Registers read straight through the vendor's SDK (no dyadbot code, no port lock):
     servo id → register name → value (None: no answer)."""
-    from dyadbot.bus.vendors.registry import vendor_for
+    from dyadbot.servos.registry import vendor_for
 
     vendor = vendor_for(protocol)
     sdk = vendor.sdk

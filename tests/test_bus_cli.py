@@ -16,9 +16,9 @@ from bus_fixtures import copy_robot, emulators, gentle_trajectory, goal_ticks, r
 
 from dyadbot.bus.calibration import calibration_path, load_calibration
 from dyadbot.bus.driver import ServoBus
-from dyadbot.bus.vendors.registry import vendor_for
 from dyadbot.cli.main import main
 from dyadbot.robot import load_robot
+from dyadbot.servos.registry import vendor_for
 from dyadbot.trajectory import RobotTrack, Trajectory
 
 

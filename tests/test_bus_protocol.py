@@ -14,10 +14,10 @@ from bus_fixtures import robots
 from dyadbot.bus.budget import tick_bytes, wire_limit_hz
 from dyadbot.bus.driver import ServoBus
 from dyadbot.bus.emulator import BusEmulator
-from dyadbot.bus.vendors.control_table import SIGN_MAGNITUDE, TWOS_COMPLEMENT, Register
-from dyadbot.bus.vendors.dynamixel import frames as frames_dynamixel
-from dyadbot.bus.vendors.feetech import frames as frames_feetech
-from dyadbot.bus.vendors.registry import vendor_for
+from dyadbot.servos.control_table import SIGN_MAGNITUDE, TWOS_COMPLEMENT, Register
+from dyadbot.servos.dynamixel import frames as frames_dynamixel
+from dyadbot.servos.feetech import frames as frames_feetech
+from dyadbot.servos.registry import vendor_for
 
 PING_ID1 = bytes.fromhex("fffffd0001030001194e")  # DESIGN.md: the SDK's ping of id 1
 
@@ -159,10 +159,10 @@ def test_the_xc330_m288_is_known_by_its_model_number():
     from dataclasses import replace
 
     from dyadbot.bus.scan import scan_port
-    from dyadbot.bus.vendors.dynamixel.table import RPM, TABLE
     from dyadbot.errors import RobotDescriptionError
     from dyadbot.robot import load_robot
     from dyadbot.robot_servo import check_servo
+    from dyadbot.servos.dynamixel.table import RPM, TABLE
 
     assert TABLE.model_name(1240) == "XC330-M288"
     robot = load_robot("desk-dxl")

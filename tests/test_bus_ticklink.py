@@ -23,8 +23,8 @@ from dyadbot.bus.driver import ServoBus
 from dyadbot.bus.joints import JointMap
 from dyadbot.bus.play import play_trajectory
 from dyadbot.bus.ticklink import TickLink
-from dyadbot.bus.vendors.dynamixel import frames as frames_dynamixel
-from dyadbot.bus.vendors.registry import protocols, vendor_for
+from dyadbot.servos.dynamixel import frames as frames_dynamixel
+from dyadbot.servos.registry import protocols, vendor_for
 
 PROTOCOLS = protocols()  # every shipped vendor
 

@@ -12,11 +12,11 @@ import pytest
 import dyadbot.bus
 from dyadbot.bus.connect import open_robot
 from dyadbot.bus.emulator import BusEmulator
-from dyadbot.bus.errors import BusError, UnknownProtocolError
 from dyadbot.bus.scan import scan_port
-from dyadbot.bus.vendors.registry import VENDORS, protocols, vendor_for
+from dyadbot.errors import InputError
 from dyadbot.robot import load_robot
 from dyadbot.robot_servo import servo_table
+from dyadbot.servos.registry import VENDORS, UnknownProtocolError, protocols, vendor_for
 
 SHIPPED = ("dynamixel2", "feetech_sts")
 KNOWN = f"use one of {', '.join(SHIPPED)}$"
@@ -36,10 +36,10 @@ def test_the_registry_lists_exactly_the_shipped_vendors():
         assert vendor.sdk.COMM_SUCCESS == 0  # its SDK imports on first use
 
 
-def test_an_unknown_protocol_is_a_bus_error_naming_the_known_ones():
+def test_an_unknown_protocol_is_bad_input_naming_the_known_ones():
     with pytest.raises(UnknownProtocolError, match=r"unknown bus protocol 'can'; " + KNOWN):
         vendor_for("can")
-    assert issubclass(UnknownProtocolError, BusError)  # bad input: one line, exit code 2
+    assert issubclass(UnknownProtocolError, InputError)  # bad input: one line, exit code 2
 
 
 def test_the_host_side_refuses_an_unknown_protocol_before_opening_a_port():
@@ -59,11 +59,9 @@ def test_the_emulator_refuses_an_unknown_protocol():
 
 
 def test_only_the_vendor_packages_name_a_protocol():
-    """No `protocol == ...` branch outside `bus/vendors/`: everything else asks the registry."""
+    """No `protocol == ...` branch in the bus: it asks the registry (`dyadbot/servos/`)."""
     bus = Path(dyadbot.bus.__file__).parent
     for path in sorted(bus.rglob("*.py")):
-        if "vendors" in path.relative_to(bus).parts:
-            continue
         text = path.read_text()
         assert not [p for p in SHIPPED if f'"{p}"' in text or f"'{p}'" in text], path
 

@@ -11,6 +11,11 @@ from pathlib import Path
 
 import pytest
 
+try:
+    import tomllib
+except ImportError:  # Python 3.10
+    import tomli as tomllib
+
 pytest.importorskip("importlinter")
 
 REPO = Path(__file__).resolve().parents[1]
@@ -52,6 +57,12 @@ def copy(tmp_path_factory) -> Path:
      "core imports none of the packages built on it BROKEN"),
     ("dyadbot/evaluation/metrics.py", "import dyadbot.training.loop",
      "training may use evaluation's extractor, never the other way round BROKEN"),
+    ("dyadbot/bus/streamer.py", "import dyadbot.reachy.address",
+     "drive picks between reachy and bus; bus imports neither BROKEN"),
+    ("dyadbot/servos/framing.py", "import dyadbot.bus.errors",
+     "the servo vendors import nothing of dyadbot but dyadbot.errors BROKEN"),
+    ("dyadbot/servos/framing.py", "import dyadbot.robot",
+     "the servo vendors import nothing of dyadbot but dyadbot.errors BROKEN"),
 ])
 def test_a_bad_import_breaks_its_contract(copy, module, line, contract):
     path = copy / module
@@ -62,3 +73,14 @@ def test_a_bad_import_breaks_its_contract(copy, module, line, contract):
     finally:
         path.write_text(before)
     assert res.returncode != 0 and contract in res.stdout, res.stdout[-3000:]
+
+
+def test_the_servo_vendors_contract_names_every_other_module_of_dyadbot():
+    """Its forbidden list is written out (import-linter has no 'all but'): a new module or
+    package of dyadbot must join it."""
+    config = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["importlinter"]
+    contract = next(c for c in config["contracts"] if c.get("source_modules") == ["dyadbot.servos"])
+    top = REPO / "dyadbot"
+    others = {f"dyadbot.{p.stem}" for p in top.glob("*.py") if p.stem != "__init__"}
+    others |= {f"dyadbot.{p.parent.name}" for p in top.glob("*/__init__.py")}
+    assert set(contract["forbidden_modules"]) == others - {"dyadbot.errors", "dyadbot.servos"} | {"retarget", "sim"}

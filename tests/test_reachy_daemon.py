@@ -17,9 +17,9 @@ from bus_fixtures import dyadbot_cli
 from reachy_daemons import daemons, launch_daemon, needs_daemon, wait_ready
 from reachy_helpers import joints_from_targets, nodding_trajectory, reachy
 
-from dyadbot.bus.play import PlayOptions, play_trajectory
 from dyadbot.bus.sampling import ticks_from_track, track_positions
 from dyadbot.bus.streamer import StreamSettings
+from dyadbot.drive import PlayOptions, play_trajectory
 from dyadbot.trajectory import RobotTrack, Trajectory
 
 pytestmark = [needs_daemon, pytest.mark.slow]

@@ -91,3 +91,23 @@ def test_play_dry_run_of_two_robots_of_one_name(tmp_path, capsys):
     assert code == 0, err
     assert "dry run: streaming to emulated buses desk-dxl@0=" in err and ", desk-dxl@1=" in err, err
     assert sum(line.startswith(("desk-dxl@0 on ", "desk-dxl@1 on ")) for line in err.splitlines()) == 2, err
+
+
+def test_one_run_drives_daemons_or_serial_buses_not_both():
+    """`dyadbot.drive` refuses a mix before anything is contacted (nothing listens at either
+    address); the serial-bus player refuses a daemon, naming the one that plays it."""
+    import dyadbot.drive
+    from dyadbot.live.robots import open_robots
+
+    robot = load_robot("desk-dxl")
+    traj = Trajectory(50.0, (gentle_trajectory([robot]).tracks[0],) * 2)
+    ports = {"desk-dxl@0": "/dev/no-such-port", "desk-dxl@1": "daemon://127.0.0.1:1"}
+    mixed = ("desk-dxl@1 on a Reachy Mini daemon and desk-dxl@0 on a serial port: one run drives "
+             "either daemons or serial buses, not both")
+    with pytest.raises(BusError, match=rf"^{mixed} \(play them as two runs\)$"):
+        dyadbot.drive.play_trajectory(traj, ports, [robot, robot], PlayOptions(status=False))
+    with pytest.raises(BusError, match=rf"^{mixed}$"):
+        open_robots([robot, robot], ports, PlayOptions(status=False))
+    with pytest.raises(BusError, match=r"^desk-dxl@1 on a Reachy Mini daemon: dyadbot.bus plays serial "
+                                       r"buses; play daemons with dyadbot.drive.play_trajectory$"):
+        play_trajectory(traj, {"desk-dxl@1": "daemon://127.0.0.1:1"}, [robot, robot], PlayOptions(status=False))

@@ -3,11 +3,12 @@
 `play_trajectory` and the live loop run the control loops in a bus process of their own
 (`server`, fed by `client`), which locks the ports (`portlock`) and arms the servos' Bus
 Watchdog where they have one (`watchdog`); `tracking` stops a joint that does not follow.
-What each servo family is (control table, framing both ways, quirks) lives in `vendors`, one
-package per vendor, found by `vendors.registry.vendor_for(protocol)`.
+What each servo family is (control table, framing both ways, quirks) lives in
+`dyadbot.servos`, one package per vendor, found by `servos.registry.vendor_for(protocol)`.
 
 Public API:
-    play_trajectory(traj, ports, robots=None, options=None) -> PlayReport
+    play_trajectory(traj, ports, robots=None, options=None) -> PlayReport  (serial ports;
+        `dyadbot.drive.play_trajectory` takes Reachy Mini daemons too)
     PlayOptions, PlayReport, StreamSettings
     stop_on_signals(control)  (SIGINT/SIGTERM → hold, then torque off; also used by the live loop)
     open_robot(robot, port) -> RobotBus;  record_trajectory(robot_bus, fps=..., duration=...)

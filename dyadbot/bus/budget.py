@@ -8,7 +8,7 @@ Each reply also waits the servo's Return Delay Time.
 
 from __future__ import annotations
 
-from dyadbot.bus.vendors.base import Vendor
+from dyadbot.servos.base import Vendor
 
 
 def tick_bytes(vendor: Vendor, n_servos: int, health_every: int = 0) -> float:

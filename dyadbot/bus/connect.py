@@ -14,8 +14,8 @@ from dyadbot.bus.calibration import Calibration, joint_map, load_calibration
 from dyadbot.bus.driver import ServoBus
 from dyadbot.bus.errors import BusError, BusLost, ServoMismatchError
 from dyadbot.bus.joints import JointMap
-from dyadbot.bus.vendors.registry import protocols, vendor_for
 from dyadbot.robot import RobotDescription
+from dyadbot.servos.registry import protocols, vendor_for
 
 AUTO = "auto"
 

@@ -20,7 +20,7 @@ import serial
 from dyadbot.bus import portlock
 from dyadbot.bus.errors import BusError, BusLost, PortNotFoundError
 from dyadbot.bus.port import tuned_port_class, usb_latency_timer_ms
-from dyadbot.bus.vendors.base import Vendor
+from dyadbot.servos.base import Vendor
 
 
 @dataclass

@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from dyadbot.bus.vendors.base import Vendor
+from dyadbot.servos.base import Vendor
 
 WATCHDOG_UNIT_S = 0.02
 

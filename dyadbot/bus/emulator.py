@@ -4,8 +4,9 @@
 program, the vendor SDKs included, opens the slave path exactly as it would /dev/ttyUSB0.
 Virtual servos (`emulated_servo.VirtualServo`) answer Dynamixel Protocol 2.0 or Feetech
 SCS/STS packets byte for byte, through the servo side of their vendor's framing and its
-quirks (`vendors`); an unknown protocol is an `UnknownProtocolError`. Servos only answer when the port's baud rate (read from the
-pty's termios) matches their own, as on a real bus.
+quirks (`dyadbot.servos`); an unknown protocol is an `UnknownProtocolError`. Servos only
+answer when the port's baud rate (read from the pty's termios) matches their own, as on a
+real bus.
 
 Options: `wire_timing` delays replies by the time the bytes would take on the wire at the
 port's baud rate (plus each servo's Return Delay Time), with the wire shared by requests
@@ -33,9 +34,9 @@ from dataclasses import dataclass
 
 from dyadbot.bus.emulated_servo import VirtualServo
 from dyadbot.bus.timerslack import request_realtime, tighten_timer_slack
-from dyadbot.bus.vendors.base import Vendor
-from dyadbot.bus.vendors.framing import BROADCAST, PING, READ, REBOOT, SYNC_READ, SYNC_WRITE, WRITE
-from dyadbot.bus.vendors.registry import vendor_for
+from dyadbot.servos.base import Vendor
+from dyadbot.servos.framing import BROADCAST, PING, READ, REBOOT, SYNC_READ, SYNC_WRITE, WRITE
+from dyadbot.servos.registry import vendor_for
 
 TCGETS2 = 0x802C542A  # Linux ioctl: termios2 with the actual baud rate
 USB_PACKET = 62  # payload bytes an FTDI-style adapter forwards per USB packet

@@ -36,10 +36,6 @@ class PortBusyError(BusError):
     """Another dyadbot process holds the port (its lock names it)."""
 
 
-class UnknownProtocolError(BusError):
-    """A bus protocol no shipped servo vendor speaks (the message names those that exist)."""
-
-
 class BusFault(DyadbotError):
     """A fault while streaming; the robots were stopped safely before this is raised."""
 

@@ -1,4 +1,7 @@
-"""`play_trajectory`: stream a Trajectory to one or more robots, safely, on a shared clock.
+"""`play_trajectory`: stream a Trajectory to robots on serial buses, safely, on a shared clock.
+
+(`dyadbot.drive.play_trajectory` picks between these buses and Reachy Mini daemons;
+`match_seats` and `play_on_buses` are the two halves it calls.)
 
 The control loops run in a bus process of their own (`dyadbot.bus.server`), which owns and
 locks the ports; this process feeds and supervises it (`dyadbot.bus.client`). Order of work,
@@ -28,9 +31,9 @@ from dyadbot.bus.signals import stop_on_signals
 from dyadbot.bus.stop import HOLD, REST
 from dyadbot.bus.streamer import RobotResult, StreamSettings
 from dyadbot.bus.telemetry import TelemetryWriter, status_line
-from dyadbot.reachy.address import is_daemon_address
 from dyadbot.robot import RobotDescription, installed_robot
 from dyadbot.seats import seat_keys, seat_of, split_key
+from dyadbot.serial_path import is_daemon_address
 from dyadbot.trajectory import Trajectory
 
 EXIT_OK, EXIT_FAULT, EXIT_INTERRUPTED = 0, 1, 130
@@ -137,31 +140,39 @@ def _where(ports: Mapping[str, str], traj: Trajectory) -> dict[str, str]:
     return {keys[seat_of(k, traj.robots)]: v for k, v in ports.items()}
 
 
+def match_seats(traj: Trajectory, ports: Mapping[str, str],
+                robots: Mapping[str, RobotDescription] | Sequence[RobotDescription] | None = None,
+                ) -> tuple[dict[str, tuple[int, RobotDescription]], dict[str, str]]:
+    """`ports` (robot name or NAME@SEAT → where) matched to the trajectory's seats: (seat key →
+    (seat, robot), seat key → where). Bad input raises before anything is contacted."""
+    if not ports:
+        raise BusError("no port given; name one per robot, e.g. --port desk-dxl=/dev/ttyUSB0")
+    return _units(traj, ports, robots), _where(ports, traj)
+
+
 def play_trajectory(traj: Trajectory, ports: Mapping[str, str],
                     robots: Mapping[str, RobotDescription] | Sequence[RobotDescription] | None = None,
                     options: PlayOptions | None = None) -> PlayReport:
     """Stream `traj` to the robots named in `ports`: robot name (or NAME@SEAT where two robots
-    share a name) → serial port path, or a Reachy Mini daemon `daemon://HOST:PORT`
-    (`dyadbot.reachy`; all ports of a run are of one kind).
+    share a name) → serial port path. Reachy Mini daemons (`daemon://HOST:PORT`) are played by
+    `dyadbot.drive.play_trajectory`, which takes either kind.
 
     Raises an InputError subclass (BusError, TrajectoryMismatchError, CalibrationError,
     RobotDescriptionError, PortBusyError) before anything moves when the input is wrong.
     Faults while running are reported in the returned PlayReport after the robots have been
     stopped."""
-    opts = options or PlayOptions()
-    if not ports:
-        raise BusError("no port given; name one per robot, e.g. --port desk-dxl=/dev/ttyUSB0")
-    units = _units(traj, ports, robots)
-    ports = _where(ports, traj)
+    units, ports = match_seats(traj, ports, robots)
     daemons = [k for k, v in ports.items() if is_daemon_address(v)]
     if daemons:
-        if len(daemons) != len(ports):
-            raise BusError(f"{', '.join(daemons)} on a Reachy Mini daemon and "
-                           f"{', '.join(k for k in ports if k not in daemons)} on a serial port: one run "
-                           "drives either daemons or serial buses, not both (play them as two runs)")
-        from dyadbot.reachy.play import play_on_daemons
+        raise BusError(f"{', '.join(daemons)} on a Reachy Mini daemon: dyadbot.bus plays serial buses; "
+                       "play daemons with dyadbot.drive.play_trajectory")
+    return play_on_buses(traj, units, ports, options or PlayOptions())
 
-        return play_on_daemons(traj, units, ports, opts)
+
+def play_on_buses(traj: Trajectory, units: Mapping[str, tuple[int, RobotDescription]],
+                  ports: Mapping[str, str], opts: PlayOptions) -> PlayReport:
+    """Play `traj` on the robots `units` (seat key → (seat, robot), from `match_seats`) on the
+    serial ports `ports` (seat key → path), in a bus process of their own."""
     settings = {key: _settings_for(opts, key) for key in units}
     targets = {key: ticks_from_track(traj.times, track_positions(traj, r, seat), settings[key].dt)
                for key, (seat, r) in units.items()}

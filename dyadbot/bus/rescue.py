@@ -14,8 +14,8 @@ import time
 from dyadbot.bus import watchdog
 from dyadbot.bus.driver import ServoBus
 from dyadbot.bus.errors import BusError, BusLost, PortBusyError
-from dyadbot.bus.vendors.registry import vendor_for
 from dyadbot.robot import RobotDescription
+from dyadbot.servos.registry import vendor_for
 
 LOCK_WAIT_S = 0.3  # the dead process's files close as it exits: its lock may lag its socket
 

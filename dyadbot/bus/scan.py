@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 from dyadbot.bus.driver import ServoBus
 from dyadbot.bus.errors import BusLost
-from dyadbot.bus.vendors.registry import protocols as known_protocols
-from dyadbot.bus.vendors.registry import vendor_for
+from dyadbot.servos.registry import protocols as known_protocols
+from dyadbot.servos.registry import vendor_for
 
 
 @dataclass(frozen=True)

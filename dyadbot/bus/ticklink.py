@@ -8,7 +8,7 @@ at a few hundred ticks per second is a large share of the wire time. `TickLink` 
 same bytes (the tests compare them with the SDKs', byte for byte), checks every reply as the
 SDKs do (header, id, length, error byte range, checksum or CRC-16, byte stuffing), and takes
 all replies of one sync read from one buffer. The packets are the vendor's host-side framing
-(`vendors.<vendor>.frames`). Everything else — pings, single-register reads and writes,
+(`dyadbot.servos.<vendor>.frames`). Everything else — pings, single-register reads and writes,
 torque on and off, the servo-side caps — still goes through the SDKs.
 
 A sync read fails as a whole (None) when any reply is missing, late, mangled or short, as
@@ -25,7 +25,7 @@ import time
 from collections.abc import Sequence
 
 from dyadbot.bus.errors import BusLost
-from dyadbot.bus.vendors.framing import SYNC_READ, SYNC_WRITE
+from dyadbot.servos.framing import SYNC_READ, SYNC_WRITE
 
 _LOST = (OSError, ValueError, termios.error)
 

@@ -109,7 +109,7 @@ def _dry_run(traj, args, robots) -> int:
 
 def cmd_scan(args) -> int:
     from dyadbot.bus.scan import scan_port
-    from dyadbot.bus.vendors.registry import protocols as known_protocols
+    from dyadbot.servos.registry import protocols as known_protocols
 
     require_port(args.port, daemon_ok=False)
     protocols = known_protocols() if args.protocol == "all" else (args.protocol,)

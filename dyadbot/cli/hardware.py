@@ -25,8 +25,8 @@ def require_port(path: str, daemon_ok: bool = True) -> None:
     """A serial port that exists, or (`daemon_ok`) a Reachy Mini daemon (`daemon://HOST:PORT`)
     that answers and runs: checked before any long work, so a wrong one is one line, exit 2."""
     from dyadbot.bus.errors import PortNotFoundError
-    from dyadbot.reachy.address import DaemonAddress, is_daemon_address, looks_like_url
-    from dyadbot.serial_path import serial_port_problem
+    from dyadbot.reachy.address import DaemonAddress, looks_like_url
+    from dyadbot.serial_path import is_daemon_address, serial_port_problem
 
     if is_daemon_address(path) and not daemon_ok:
         raise PortNotFoundError(f"--port {path}: this command works on a serial servo bus; a Reachy Mini "
@@ -164,7 +164,7 @@ def play_on_ports(traj, port_specs: list[str] | None, options, robots=None) -> i
     `robots`: the robot of each track (default: the installed robots the tracks name; never a
     path from the file). The caller has already run (or skipped) the MuJoCo check."""
     from dyadbot.bus.errors import BusFault
-    from dyadbot.bus.play import play_trajectory
+    from dyadbot.drive import play_trajectory
     from dyadbot.robot_choice import robots_for
 
     robots = robots_for(traj, robots)

@@ -82,9 +82,9 @@ def cmd_live(args) -> int:
     from dyadbot.bus.streamer import StreamSettings
     from dyadbot.cli.hardware import fault_after_arg, parse_ports, print_outcome, require_port
     from dyadbot.generator import GenerationSettings, SamplingSettings, load_model
-    from dyadbot.reachy.address import is_daemon_address
     from dyadbot.reachy.driver import DAEMON_RATE_HZ
     from dyadbot.seats import seat_keys
+    from dyadbot.serial_path import is_daemon_address
 
     robots = robots_arg(args.robots)
     fault_after = fault_after_arg(args)

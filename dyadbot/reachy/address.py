@@ -2,8 +2,8 @@
 
 A robot is reached either on a serial port (a path) or through its daemon
 (`reachy-mini-daemon`, REST and WebSocket on one HTTP port, 8000 by default). This module
-tells the two apart and parses the address; it imports nothing heavy, so the bus commands
-can ask it about every `--port`.
+parses the address (`dyadbot.serial_path.is_daemon_address` tells the two apart); it imports
+nothing heavy, so the bus commands can ask it about every `--port`.
 """
 
 from __future__ import annotations
@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from urllib.parse import urlsplit
 
 from dyadbot.errors import InputError
+from dyadbot.serial_path import DAEMON_SCHEME as SCHEME
 
-SCHEME = "daemon"
 DEFAULT_PORT = 8000  # the daemon's default --fastapi-port
 
 
@@ -56,11 +56,6 @@ class DaemonAddress:
     def __str__(self) -> str:
         host = f"[{self.host}]" if ":" in self.host else self.host
         return f"{SCHEME}://{host}:{self.port}"
-
-
-def is_daemon_address(where: str) -> bool:
-    """Whether a `--port` value names a daemon (`daemon://...`) rather than a serial port."""
-    return str(where).strip().lower().startswith(f"{SCHEME}://")
 
 
 def looks_like_url(where: str) -> bool:

@@ -1,6 +1,6 @@
 """`play_on_daemons`: a Trajectory played on Reachy Minis through their daemons.
 
-Reached through `dyadbot.bus.play_trajectory` when its ports are `daemon://HOST:PORT`
+Reached through `dyadbot.drive.play_trajectory` when its ports are `daemon://HOST:PORT`
 addresses, with the same options, report and exit codes as on serial buses. Each robot's
 servo angles are turned into the task-space targets the daemon takes (the stage's forward
 kinematics, at the daemon's control rate) before anything is contacted; then

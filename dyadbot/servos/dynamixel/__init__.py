@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from dyadbot.bus.vendors.base import PacketSizes, ServoQuirks, Vendor
-from dyadbot.bus.vendors.dynamixel.frames import FRAMING
-from dyadbot.bus.vendors.dynamixel.table import ERROR_BITS, TABLE
+from dyadbot.servos.base import PacketSizes, ServoQuirks, Vendor
+from dyadbot.servos.dynamixel.frames import FRAMING
+from dyadbot.servos.dynamixel.table import ERROR_BITS, TABLE
 
 ACCESS_ERROR = 7  # Protocol 2.0 error number: access error (e.g. EEPROM with torque on)
 DATA_RANGE_ERROR = 4  # Protocol 2.0 error number: data range error

@@ -7,7 +7,7 @@ over the stuffed packet, and "FF FF FD" inside the body stuffed as "FF FF FD FD"
 
 from __future__ import annotations
 
-from dyadbot.bus.vendors.framing import BROADCAST, Framing, Instruction, StatusFound
+from dyadbot.servos.framing import BROADCAST, Framing, Instruction, StatusFound
 
 HEADER = b"\xff\xff\xfd"
 STATUS = 0x55

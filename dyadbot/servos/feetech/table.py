@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 
-from dyadbot.bus.vendors.control_table import SIGN_MAGNITUDE, ControlTable, Register
+from dyadbot.servos.control_table import SIGN_MAGNITUDE, ControlTable, Register
 
 STEP = 2 * math.pi / 4096  # rad per encoder step
 

@@ -6,7 +6,7 @@ low byte of the sum of ID, LEN, INST/ERR and the parameters.
 
 from __future__ import annotations
 
-from dyadbot.bus.vendors.framing import BROADCAST, Framing, Instruction, StatusFound
+from dyadbot.servos.framing import BROADCAST, Framing, Instruction, StatusFound
 
 HEADER = b"\xff\xff"
 MIN_STATUS = 6  # FF FF ID LEN ERR CHK

@@ -1,6 +1,6 @@
 """Control tables as plain data: register addresses, sizes and value encodings.
 
-Each vendor package (`vendors.dynamixel`, `vendors.feetech`) fills one `ControlTable` in its
+Each vendor package (`servos.dynamixel`, `servos.feetech`) fills one `ControlTable` in its
 `table` module; the drivers and the emulator both read their addresses from it, so the two
 can never disagree.
 """

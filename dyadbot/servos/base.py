@@ -1,6 +1,6 @@
 """What a servo vendor provides: its table, framing, SDK, packet sizes and quirks, as data.
 
-Each vendor package fills one `Vendor` (`vendors.dynamixel.VENDOR`, `vendors.feetech.VENDOR`);
+Each vendor package fills one `Vendor` (`servos.dynamixel.VENDOR`, `servos.feetech.VENDOR`);
 `registry.vendor_for(protocol)` picks one by the `[bus] protocol` of robot.toml. Nothing
 here names a vendor: where the families differ, a field says how.
 """
@@ -12,8 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from types import ModuleType
 
-from dyadbot.bus.vendors.control_table import ControlTable
-from dyadbot.bus.vendors.framing import Framing
+from dyadbot.servos.control_table import ControlTable
+from dyadbot.servos.framing import Framing
 
 
 @dataclass(frozen=True)

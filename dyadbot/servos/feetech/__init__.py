@@ -8,9 +8,9 @@ the generic packet handler.
 
 from __future__ import annotations
 
-from dyadbot.bus.vendors.base import PacketSizes, ServoQuirks, Vendor
-from dyadbot.bus.vendors.feetech.frames import FRAMING
-from dyadbot.bus.vendors.feetech.table import ERROR_BITS, TABLE
+from dyadbot.servos.base import PacketSizes, ServoQuirks, Vendor
+from dyadbot.servos.feetech.frames import FRAMING
+from dyadbot.servos.feetech.table import ERROR_BITS, TABLE
 
 VENDOR = Vendor(
     protocol=TABLE.protocol,

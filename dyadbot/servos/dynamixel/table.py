@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from dyadbot.bus.vendors.control_table import TWOS_COMPLEMENT, ControlTable, Register
+from dyadbot.servos.control_table import TWOS_COMPLEMENT, ControlTable, Register
 
 RPM = 2 * math.pi / 60.0
 
