@@ -12,6 +12,7 @@ command with `--resume` continues.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import importlib.util
 import os
@@ -102,23 +103,39 @@ def _clips(args, audio: bool, feature_config=None):
 def cmd_train_vqvae(args) -> int:
     _need("torch")
     output_dir(args.output, "run folder")
-    from dyadbot.training import ddp, train_vqvae
+    from dyadbot.training import train_vqvae
 
     cfg = _config(args)
     clips = _clips(args, audio=False)
-    env = ddp.setup(args.device)
-    try:
+    with _process_group(args.device) as env:
         streams = _vq_streams(args.data, clips) if args.stream == "all" else (args.stream,)
         for name in streams:
             run_dir = Path(args.output) / name if args.stream == "all" else Path(args.output)
-            settings = _settings(cfg, args)
-            result = train(train_vqvae.vqvae_task(cfg, clips, name, str(args.data)), run_dir,
-                           settings, args.resume, env)
-            if env.is_main:
-                _report(name, result)
+            _train_and_report(name, lambda name=name: train_vqvae.vqvae_task(cfg, clips, name, str(args.data)),
+                              run_dir, cfg, args, env)
+    return 0
+
+
+@contextlib.contextmanager
+def _process_group(device: str):
+    """The DDP environment of a train command (torchrun's process group, or this process
+    alone), left however the command ends."""
+    from dyadbot.training import ddp
+
+    env = ddp.setup(device)
+    try:
+        yield env
     finally:
         ddp.teardown(env)
-    return 0
+
+
+def _train_and_report(name: str, make_task, run_dir: Path, cfg, args, env) -> None:
+    """One run: its loop settings, then its task (`make_task()`), trained; reported on the
+    main rank."""
+    settings = _settings(cfg, args)
+    result = train(make_task(), run_dir, settings, args.resume, env)
+    if env.is_main:
+        _report(name, result)
 
 
 def _vq_streams(data, clips) -> tuple[str, ...]:
@@ -145,20 +162,14 @@ def _vq_streams(data, clips) -> tuple[str, ...]:
 def cmd_train_face(args) -> int:
     _need("torch")
     output_dir(args.output, "run folder")
-    from dyadbot.training import ddp, train_face
+    from dyadbot.training import train_face
 
     cfg = _config(args)
     fcfg = _features(cfg)
     clips = _clips(args, audio=True, feature_config=fcfg)
-    env = ddp.setup(args.device)
-    try:
-        settings = _settings(cfg, args)
-        result = train(train_face.face_task(cfg, clips, str(args.data), fcfg), Path(args.output),
-                       settings, args.resume, env)
-        if env.is_main:
-            _report("face", result)
-    finally:
-        ddp.teardown(env)
+    with _process_group(args.device) as env:
+        _train_and_report("face", lambda: train_face.face_task(cfg, clips, str(args.data), fcfg),
+                          Path(args.output), cfg, args, env)
     return 0
 
 
@@ -166,7 +177,7 @@ def cmd_train_face(args) -> int:
 def cmd_train_transformer(args) -> int:
     _need("torch")
     output_dir(args.output, "run folder")
-    from dyadbot.training import ddp, train_transformer
+    from dyadbot.training import train_transformer
 
     cfg = _config(args)
     if not args.vq:
@@ -175,15 +186,10 @@ def cmd_train_transformer(args) -> int:
     vq_paths = _vq_paths(args.vq)
     fcfg = _features(cfg)
     clips = _clips(args, audio=True, feature_config=fcfg)
-    env = ddp.setup(args.device)
-    try:
-        settings = _settings(cfg, args)
-        task = train_transformer.transformer_task(cfg, clips, vq_paths, str(args.data), fcfg)
-        result = train(task, Path(args.output), settings, args.resume, env)
-        if env.is_main:
-            _report("transformer", result)
-    finally:
-        ddp.teardown(env)
+    with _process_group(args.device) as env:
+        _train_and_report("transformer",
+                          lambda: train_transformer.transformer_task(cfg, clips, vq_paths, str(args.data), fcfg),
+                          Path(args.output), cfg, args, env)
     return 0
 
 
