@@ -124,3 +124,30 @@ def test_onset_latency_end_to_end_on_the_emulator(model):
     # the command was really written: an accepted goal within a tick of the measured time
     answer = src.origin + n_onset / SR + parts.total
     assert min(abs(t - answer) for t in sent) < 0.02
+
+
+def test_a_view_that_cannot_open_closes_the_buses_in_one_line_exit_2(tmp_path, monkeypatch, capsys):
+    """`live --view` failing to open its window after the buses were opened and verified:
+    the buses close (the bus process is gone, nothing armed) and the error is one line, exit 2."""
+    import dyadbot.live.loop as loop
+    from dyadbot.cli.main import main
+    from dyadbot.errors import InputError
+
+    opened, open_robots = [], loop.open_robots
+
+    def spy(*args):
+        opened.append(open_robots(*args))
+        return opened[-1]
+
+    def no_window(robots, note):
+        raise InputError("--view: no window for you")
+
+    monkeypatch.setattr(loop, "open_robots", spy)
+    monkeypatch.setattr(loop, "open_viewer", no_window)
+    wav = tmp_path / "talk.wav"
+    sf.write(wav, conversation(2.0, [(0, 0.2, 1.8)]).T, SR)
+    assert main(["live", "--input-file", str(wav), "--emulate", "--view", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: --view: no window for you"], err
+    assert len(opened) == 1 and opened[0].client.proc.poll() is not None  # the bus process has ended
+    assert not opened[0].client.armed

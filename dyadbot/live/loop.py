@@ -129,13 +129,13 @@ def _feeds(robots: list[RobotDescription], people: Mapping[str, int], opts: Live
 
 def _open_displays(robots: list[RobotDescription], opts: LiveOptions, note, buses,
                    writer: TelemetryWriter | None) -> Displays:
-    """The window and the page asked for; a taken port for the page is one line before
-    anything moves."""
-    viewer = open_viewer(robots, note) if opts.view else None
-    if opts.web is None:
-        return Displays(viewer, None)
+    """The window and the page asked for. The buses are open by now (nothing moves yet): if
+    either fails to open (a taken port for the page: one line), what was opened is closed,
+    the buses too, and the telemetry file discarded."""
+    viewer = None
     try:
-        return Displays(viewer, open_web(robots, opts.web, note))
+        viewer = open_viewer(robots, note) if opts.view else None
+        return Displays(viewer, open_web(robots, opts.web, note) if opts.web is not None else None)
     except BaseException:
         if viewer:
             viewer.close()
