@@ -288,3 +288,16 @@ class GoalFeed:
         self.events.append(ev)
         if self.on_event is not None:
             self.on_event(ev)
+
+
+def apply_remote_call(feed: GoalFeed, msg: tuple) -> None:
+    """A call of a `RemoteFeed` (`dyadbot.bus.live_play`: the producer's side, in another
+    process or thread), made on the feed it stands for: ("put", name, first, positions, tag),
+    ("origin", name, t, slew) or ("close_feed", name); any other kind is ignored."""
+    kind = msg[0]
+    if kind == "put":
+        feed.put(msg[2], msg[3], tag=msg[4])
+    elif kind == "origin":
+        feed.set_origin(msg[2], msg[3])
+    elif kind == "close_feed":
+        feed.close()

@@ -28,9 +28,9 @@ from dyadbot.bus.errors import BusError, TrajectoryMismatchError
 from dyadbot.bus.sampling import ticks_from_track, track_positions
 from dyadbot.bus.session import SessionSpec, TrajectoryPlan
 from dyadbot.bus.signals import stop_on_signals
-from dyadbot.bus.stop import HOLD, REST
+from dyadbot.bus.stop import REST
 from dyadbot.bus.streamer import RobotResult, StreamSettings
-from dyadbot.bus.telemetry import TelemetryWriter, status_line
+from dyadbot.bus.telemetry import TelemetryWriter, print_status_line
 from dyadbot.robot import RobotDescription, installed_robot
 from dyadbot.seats import seat_keys, seat_of, split_key
 from dyadbot.serial_path import is_daemon_address
@@ -202,10 +202,15 @@ def play_on_buses(traj: Trajectory, units: Mapping[str, tuple[int, RobotDescript
         elif writer:
             _write_summaries(writer, client)
             writer.close()
-    control = client.control
-    report = PlayReport(dict(client.results), interrupted=control.interrupted, stop_reason=control.reason,
-                        fault=control.first_fault, warnings=client.warnings)
-    errors = [r.error for r in client.results.values() if r.error is not None]
+    return run_report(client.results, client.control, client.warnings)
+
+
+def run_report(results: Mapping[str, RobotResult], control, warnings: list[str]) -> PlayReport:
+    """How a run that started ended (`results` per robot, its `StopControl`); an exception a
+    robot's control loop met is raised instead, after the stop."""
+    report = PlayReport(dict(results), interrupted=control.interrupted, stop_reason=control.reason,
+                        fault=control.first_fault, warnings=warnings)
+    errors = [r.error for r in results.values() if r.error is not None]
     if errors:
         raise errors[0]
     return report
@@ -220,13 +225,11 @@ def _supervise(client: BusClient, opts: PlayOptions, writer: TelemetryWriter | N
             if opts.stop_event is not None and opts.stop_event.is_set():
                 control.request(REST, "stop requested")
             if show_status and client.status:
-                parts = {n: v["recent"] for n, v in client.status.items()}
-                print("\r" + status_line(parts, client.status_t, total)[:200], end="", file=sys.stderr, flush=True)
+                print_status_line({n: v["recent"] for n, v in client.status.items()}, client.status_t, total)
             if writer:
                 _write_telemetry(writer, client)
     except BaseException:
-        control.interrupted = True
-        control.request(HOLD, "interrupted")
+        control.interrupt("interrupted")
         client.wait(5.0)
         raise
     finally:
@@ -241,8 +244,7 @@ def _write_telemetry(writer: TelemetryWriter, client: BusClient) -> None:
         for name, w in per_robot.items():
             failed = writer.try_write({"type": "telemetry", "robot": name, "t": round(t, 3), **w})
             if failed:
-                client.control.faults.setdefault("telemetry", failed)
-                client.control.request(HOLD, failed)
+                client.control.stop_for("telemetry", failed)
 
 
 def _write_summaries(writer: TelemetryWriter, client: BusClient | None) -> None:

@@ -37,7 +37,7 @@ from collections import deque
 from multiprocessing.connection import Connection, wait
 
 from dyadbot.bus import portlock
-from dyadbot.bus.feed import GoalFeed
+from dyadbot.bus.feed import GoalFeed, apply_remote_call
 from dyadbot.bus.present import status_fields
 from dyadbot.bus.session import BusSession
 from dyadbot.bus.stop import HOLD
@@ -154,14 +154,8 @@ class BusServer:
                     self.session.control.interrupted = True
         else:
             feed = self._feed(msg[1])
-            if feed is None:
-                return
-            if kind == "put":
-                feed.put(msg[2], msg[3], tag=msg[4])
-            elif kind == "origin":
-                feed.set_origin(msg[2], msg[3])
-            elif kind == "close_feed":
-                feed.close()
+            if feed is not None:
+                apply_remote_call(feed, msg)
 
     def _feed(self, name: str) -> GoalFeed | None:
         plan = self.session.plans.get(name) if self.session is not None else None
@@ -256,7 +250,7 @@ class BusServer:
         """One robot's status: the last second's figures, the commanded position `q`, and the
         present positions of the control loop's last good read with their age at `now`
         (`dyadbot.bus.present`: what the tick read anyway, no extra bus traffic)."""
-        recent = st.stats.window(max(0, len(st.stats.starts) - int(round(1.0 / st.settings.dt))))
+        recent = st.stats.recent()
         out = {"recent": recent, "q": st.limiter.q.tolist(), "counters": st.bus.counters.as_dict(),
                **status_fields(st.last_read, st.jm.to_radians, now)}
         feed = self._feed(st.name)

@@ -13,15 +13,14 @@ exit ends in a soft stop and torque off, in the streamers.
 from __future__ import annotations
 
 import contextlib
+import functools
 import sys
-import threading
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from dyadbot.bus.clock import DeadlineClock
+from dyadbot.bus.clock import ControlThreads
 from dyadbot.bus.connect import AUTO, RobotBus, open_robot
 from dyadbot.bus.feed import GoalFeed
 from dyadbot.bus.stop import StopControl
@@ -101,7 +100,7 @@ class BusSession:
         self.streamers: list[RobotStreamer] = []
         self.starts: dict[str, np.ndarray] = {}
         self.plans: dict[str, object] = {}
-        self.threads: list[threading.Thread] = []
+        self.loops = ControlThreads()
         self.t0: float | None = None
         self.bus_warnings: list[str] = []
         self._switch: float | None = None
@@ -148,18 +147,12 @@ class BusSession:
                     st.torque_off()
             self.close()
             raise
-        self.t0 = time.monotonic() + 0.02  # one start time for every bus
         self._switch = sys.getswitchinterval()
         sys.setswitchinterval(min(self._switch, 0.0002))  # hand the GIL over quickly between the buses
-        for st in self.streamers:
-            plan = self.plans[st.name]
-            if isinstance(plan, GoalFeed):
-                plan.bind_clock(self.t0)
-            clock = DeadlineClock(self.t0, st.settings.dt, 2.0 if st.settings.skip_missed else None)
-            self.threads.append(threading.Thread(target=st.run, args=(clock, plan, self.starts[st.name]),
-                                                 name=f"stream {st.name}", daemon=True))
-        for th in self.threads:
-            th.start()
+        loops = {st.name: (st.settings, functools.partial(st.run, plan=self.plans[st.name],
+                                                          q_start=self.starts[st.name]))
+                 for st in self.streamers}
+        self.t0 = self.loops.start(loops, self.plans.values(), "stream")  # one start time for every bus
         return self.t0
 
     @property
@@ -171,15 +164,13 @@ class BusSession:
 
     @property
     def started(self) -> bool:
-        return bool(self.threads)
+        return self.loops.started
 
     def alive(self) -> bool:
-        return any(th.is_alive() for th in self.threads)
+        return self.loops.alive()
 
     def join(self, timeout: float) -> None:
-        alive = [th for th in self.threads if th.is_alive()]
-        if alive:
-            alive[0].join(timeout)
+        self.loops.join(timeout)
 
     @property
     def state(self) -> SessionState:

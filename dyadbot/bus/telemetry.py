@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import sys
 from array import array
 from dataclasses import dataclass, field
 
@@ -41,6 +42,11 @@ class TickStats:
         self.lateness.append(max(0.0, t_start - clock.deadline(k_run)))
         return k_run
 
+    def recent(self, n_ticks: int | None = None) -> dict:
+        """Figures over the last `n_ticks` ticks (default: the last second's)."""
+        n = int(round(1.0 / self.dt)) if n_ticks is None else n_ticks
+        return self.window(max(0, len(self.starts) - n))
+
     def window(self, first: int = 0) -> dict:
         """Figures over ticks `first`.. (0 = the whole run)."""
         # copies (slices) only: the control thread keeps appending while another thread reads
@@ -67,6 +73,11 @@ class TickStats:
             "error_p50_rad": round(_pct(errors, 50), 5),
             "error_max_rad": round(float(errors.max()) if len(errors) else 0.0, 5),
         }
+
+
+def print_status_line(parts: dict[str, dict], elapsed: float, total: float) -> None:
+    """The status line, redrawn in place on stderr (at most 200 characters)."""
+    print("\r" + status_line(parts, elapsed, total)[:200], end="", file=sys.stderr, flush=True)
 
 
 def status_line(parts: dict[str, dict], elapsed: float, total: float) -> str:

@@ -18,7 +18,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from dyadbot.bus.feed import GoalFeed
+from dyadbot.bus.feed import GoalFeed, apply_remote_call
 from dyadbot.bus.live_play import RemoteFeed
 from dyadbot.bus.play import PlayOptions
 from dyadbot.bus.present import PresentPositions
@@ -102,16 +102,9 @@ class DaemonRobots:
 
     # --- what the producers send (RemoteFeed) ------------------------------------------------
     def send(self, msg) -> None:
-        kind, key = msg[0], msg[1]
-        feed = self.goal_feeds.get(key)
-        if feed is None:
-            return
-        if kind == "put":
-            feed.put(msg[2], msg[3], tag=msg[4])
-        elif kind == "origin":
-            feed.set_origin(msg[2], msg[3])
-        elif kind == "close_feed":
-            feed.close()
+        feed = self.goal_feeds.get(msg[1])
+        if feed is not None:
+            apply_remote_call(feed, msg)
 
     # --- the loop's questions -----------------------------------------------------------------
     def alive(self) -> bool:
@@ -150,8 +143,7 @@ class DaemonRobots:
 
     def recent(self) -> dict[str, dict]:
         """Per robot: rate, jitter, ... over the last second."""
-        return {k: r.stats.window(max(0, len(r.stats.starts) - int(round(1 / self.dt))))
-                for k, r in self.session.robots.items()}
+        return {k: r.stats.recent() for k, r in self.session.robots.items()}
 
     @property
     def results(self) -> dict[str, RobotResult]:

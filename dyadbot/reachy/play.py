@@ -16,11 +16,11 @@ import time
 from collections.abc import Mapping
 from dataclasses import replace
 
-from dyadbot.bus.play import PlayOptions, PlayReport
+from dyadbot.bus.play import PlayOptions, PlayReport, run_report
 from dyadbot.bus.sampling import ticks_from_track, track_positions
 from dyadbot.bus.signals import stop_on_signals
 from dyadbot.bus.stop import HOLD, REST
-from dyadbot.bus.telemetry import TelemetryWriter, status_line
+from dyadbot.bus.telemetry import TelemetryWriter, print_status_line
 from dyadbot.reachy.driver import DAEMON_RATE_HZ, TaskPlan
 from dyadbot.reachy.session import DaemonSession
 from dyadbot.reachy.targets import ReachyLayout
@@ -64,12 +64,7 @@ def play_on_daemons(traj: Trajectory, units: Mapping[str, tuple[int, RobotDescri
             writer.close()
     results = (session.results if session.started  # else: stopped during the start move, motors off
                else {k: r.result for k, r in session.robots.items() if r.armed})
-    report = PlayReport(results, interrupted=control.interrupted, stop_reason=control.reason,
-                        fault=control.first_fault, warnings=session.warnings)
-    errors = [r.error for r in results.values() if r.error is not None]
-    if errors:
-        raise errors[0]
-    return report
+    return run_report(results, control, session.warnings)
 
 
 def _supervise(session: DaemonSession, opts: PlayOptions, writer: TelemetryWriter | None, total: float) -> None:
@@ -84,15 +79,13 @@ def _supervise(session: DaemonSession, opts: PlayOptions, writer: TelemetryWrite
             if opts.stop_event is not None and opts.stop_event.is_set():
                 control.request(REST, "stop requested")
             if show:
-                recent = {k: r.stats.window(max(0, len(r.stats.starts) - 50)) for k, r in session.robots.items()}
-                print("\r" + status_line(recent, time.monotonic() - session.t0, total)[:200], end="",
-                      file=sys.stderr, flush=True)
+                print_status_line({k: r.stats.recent(50) for k, r in session.robots.items()},
+                                  time.monotonic() - session.t0, total)
             if writer and time.monotonic() >= next_line:
                 next_line += opts.telemetry_every_s
                 _write_telemetry(writer, session, first)
     except BaseException:
-        control.interrupted = True
-        control.request(HOLD, "interrupted")
+        control.interrupt("interrupted")
         session.join(5.0)
         raise
     finally:
@@ -108,8 +101,7 @@ def _write_telemetry(writer: TelemetryWriter, session: DaemonSession, first: dic
         first[key] = len(r.stats.starts)
         failed = writer.try_write({"type": "telemetry", "robot": key, "t": round(t, 3), **window})
         if failed:
-            session.control.faults.setdefault("telemetry", failed)
-            session.control.request(HOLD, failed)
+            session.control.stop_for("telemetry", failed)
 
 
 def _write_summaries(writer: TelemetryWriter, session: DaemonSession) -> None:

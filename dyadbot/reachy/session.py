@@ -13,13 +13,13 @@ loop ends in its soft stop and motors off.
 from __future__ import annotations
 
 import contextlib
-import threading
+import functools
 import time
 from collections.abc import Mapping
 
 import numpy as np
 
-from dyadbot.bus.clock import DeadlineClock
+from dyadbot.bus.clock import ControlThreads
 from dyadbot.bus.stop import StopControl
 from dyadbot.bus.streamer import RobotResult, StreamSettings
 from dyadbot.reachy.address import DaemonAddress
@@ -45,7 +45,7 @@ class DaemonSession:
             seen[address] = key
         self.control = StopControl(stop_others_on_fault)
         self.robots = {k: DaemonRobot(k, units[k], parsed[k], settings[k], self.control) for k in units}
-        self.threads: list[threading.Thread] = []
+        self.loops = ControlThreads()
         self.guard: Guard | None = None  # turns the motors off if this process dies
         self.warnings: list[str] = []
         self.t0: float | None = None
@@ -100,29 +100,19 @@ class DaemonSession:
             if isinstance(e, _Interrupted):
                 return 0.0
             raise
-        self.t0 = time.monotonic() + 0.02
-        for plan in plans.values():
-            if hasattr(plan, "bind_clock"):  # a live feed: its goals are due on this clock
-                plan.bind_clock(self.t0)
-        for key, r in self.robots.items():
-            clock = DeadlineClock(self.t0, r.settings.dt, 2.0 if r.settings.skip_missed else None)
-            self.threads.append(threading.Thread(target=r.run, args=(clock, plans[key]),
-                                                 name=f"daemon stream {key}", daemon=True))
-        for th in self.threads:
-            th.start()
+        loops = {key: (r.settings, functools.partial(r.run, plan=plans[key])) for key, r in self.robots.items()}
+        self.t0 = self.loops.start(loops, plans.values(), "daemon stream")  # a live feed's goals: on this clock
         return self.t0
 
     @property
     def started(self) -> bool:
-        return bool(self.threads)
+        return self.loops.started
 
     def alive(self) -> bool:
-        return any(th.is_alive() for th in self.threads)
+        return self.loops.alive()
 
     def join(self, timeout: float) -> None:
-        alive = [th for th in self.threads if th.is_alive()]
-        if alive:
-            alive[0].join(timeout)
+        self.loops.join(timeout)
 
     @property
     def results(self) -> dict[str, RobotResult]:
@@ -133,12 +123,12 @@ class DaemonSession:
         return {k: r.stats.window((first or {}).get(k, 0)) for k, r in self.robots.items()}
 
     def close(self) -> None:
-        for th in self.threads:
+        for th in self.loops.threads:
             th.join(timeout=10.0)
         for r in self.robots.values():
             r.close()
         if self.guard is not None:  # a robot whose motors did not confirm off: the guard tries again
-            self.guard.done(safe=not any(th.is_alive() for th in self.threads)
+            self.guard.done(safe=not self.loops.alive()
                             and not any(r.result.unanswered for r in self.robots.values()))
             self.guard = None
 
