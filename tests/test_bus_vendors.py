@@ -67,7 +67,8 @@ def test_only_the_vendor_packages_name_a_protocol():
 
 
 def test_scan_offers_every_shipped_protocol():
-    """The CLI lists the protocols itself (building the parser imports no bus code)."""
+    """The CLI's choices are the registry's (dyadbot.servos, already loaded with the robot
+    descriptions; building the parser imports no bus code)."""
     from dyadbot.cli.main import build_parser
 
     parser = build_parser()

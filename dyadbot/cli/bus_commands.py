@@ -26,6 +26,7 @@ from dyadbot.cli.hardware import (
     require_port,
 )
 from dyadbot.errors import InputError
+from dyadbot.servos.registry import protocols
 
 # --- argument helpers ----------------------------------------------------------------------
 
@@ -109,18 +110,17 @@ def _dry_run(traj, args, robots) -> int:
 
 def cmd_scan(args) -> int:
     from dyadbot.bus.scan import scan_port
-    from dyadbot.servos.registry import protocols as known_protocols
 
     require_port(args.port, daemon_ok=False)
-    protocols = known_protocols() if args.protocol == "all" else (args.protocol,)
+    tried = protocols() if args.protocol == "all" else (args.protocol,)
     bauds = [int(number(b, "--baud", 1, 10_000_000)) for b in args.baud.split(",")] if args.baud else None
     ids = _ids(args.ids)
     progress = None if args.quiet else (lambda msg: print(f"scanning {msg} ...", file=sys.stderr))
-    found = scan_port(args.port, protocols, bauds, ids, timeout_ms=args.timeout_ms, progress=progress)
+    found = scan_port(args.port, tried, bauds, ids, timeout_ms=args.timeout_ms, progress=progress)
     for f in found:
         print(f.format())
     if not found:
-        print(f"no servo answered on {args.port} (protocols {', '.join(protocols)}); check the power "
+        print(f"no servo answered on {args.port} (protocols {', '.join(tried)}); check the power "
               "supply and the cable, and that the adapter is in the right mode (TTL / RS-485)", file=sys.stderr)
         return EXIT_FAULT
     return 0
@@ -258,7 +258,7 @@ def register(sub) -> None:
     p = command(sub, "scan", "Find the servos on a port: protocol, baud rate, id and model.",
                 "dyadbot scan --port /dev/ttyUSB0 --ids 1-20", _faults_exit_1(cmd_scan))
     p.add_argument("--port", required=True, help="serial port, e.g. /dev/ttyUSB0")
-    p.add_argument("--protocol", choices=("all", "dynamixel2", "feetech_sts"), default="all")
+    p.add_argument("--protocol", choices=("all", *protocols()), default="all")
     p.add_argument("--baud", help="baud rate(s) to try, comma-separated (default: all of each family)")
     p.add_argument("--ids", default="0-252", help="ids to ping for Feetech, e.g. 1-20 (default 0-252)")
     p.add_argument("--timeout-ms", type=float, default=3.0, help="reply timeout per ping (default 3)")
