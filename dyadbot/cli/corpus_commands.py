@@ -46,9 +46,6 @@ def cmd_info(args) -> int:
 
 # --- stats: per-part liveliness (dyadbot.liveliness) -------------------------------------------
 
-MOTION_SUFFIXES = (".npz", ".pkl", ".pickle", ".pt", ".pth", ".npy")  # what load_motion reads
-
-
 @dataclass(frozen=True)
 class _Measured:
     """The pooled liveliness rows ("speaker", maybe "listener") of one input (or the reference)."""
@@ -61,7 +58,7 @@ class _Measured:
 
 def _motion_files(path: Path) -> list[Path]:
     """The motion files of a file, a corpus folder (sub-folders with motion.npz) or a folder of files."""
-    from dyadbot.importers import ACCEPTED
+    from dyadbot.importers import ACCEPTED, MOTION_SUFFIXES
 
     if path.is_file():
         return [path]

@@ -36,11 +36,10 @@ from dyadbot.data.run import Workers, finish, report, write_unit
 from dyadbot.data.spec import FPS, SR, ConvertSpec
 from dyadbot.data.writer import check_rules, prepare_output, read_ledger
 from dyadbot.errors import InputError
-from dyadbot.importers import load_motion
+from dyadbot.importers import MOTION_SUFFIXES, load_motion
 from dyadbot.motion import DyadMotion
 
 DATASET = "hoco"
-MOTION_SUFFIXES = (".npz", ".pkl", ".pickle", ".pt", ".pth", ".npy")
 WORD_SUFFIXES = (".json", ".TextGrid", ".tsv")
 
 DECISIONS = {

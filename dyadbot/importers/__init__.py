@@ -25,11 +25,12 @@ from dyadbot.importers.hands import HandBasis
 from dyadbot.motion import FORMAT_KEYS, DyadMotion
 from dyadbot.npz import read_npz
 
-__all__ = ["ACCEPTED", "HandBasis", "ImportNote", "detect_npz", "load_motion"]
+__all__ = ["ACCEPTED", "MOTION_SUFFIXES", "HandBasis", "ImportNote", "detect_npz", "load_motion"]
 
 ACCEPTED = ("DyadMotion .npz, BEAT2 .npz, AMASS .npz (SMPL-H or SMPL-X), "
             "SHOW/TalkSHOW .pkl, TalkSHOW generated .npy")
 PICKLE_SUFFIXES = (".pkl", ".pickle", ".pt", ".pth")
+MOTION_SUFFIXES = (".npz", *PICKLE_SUFFIXES, ".npy")  # what load_motion reads (folders are searched for these)
 
 
 def load_motion(path: str | Path, fps: float | None = None, *,

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from dyadbot.importers import MOTION_SUFFIXES
 from dyadbot.motion import DyadMotion
 from dyadbot.robot import RobotDescription
 from dyadbot.trajectory import Trajectory
@@ -30,7 +31,6 @@ from dyadbot.view.audio import (
 )
 from dyadbot.view.errors import ViewError
 
-MOTION_SUFFIXES = (".npz", ".pkl", ".pickle", ".pt", ".pth", ".npy")
 DEFAULT_RATE = 100.0  # Hz of a trajectory retargeted for the viewer (as `dyadbot retarget`)
 DURATION_TOLERANCE = 0.1  # s: motion and trajectory lengths may differ this much unremarked
 
