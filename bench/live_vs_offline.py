@@ -6,7 +6,7 @@ not depend on how audio arrives, so pushing the file in 10 ms blocks gives what
 `dyadbot live` streams). Both retargeted offline to the two robots, so only the generator
 differs. Reference: offline with another seed (two samples of the same model).
 
-    .venv/bin/python bench/live_vs_offline.py [--input FILE] [--seed 0]
+    .venv/bin/python bench/live_vs_offline.py [--input FILE] [--seed 0] [--model DIR]
 """
 
 from __future__ import annotations
@@ -39,8 +39,9 @@ def main() -> int:
     ap.add_argument("--input", default=str(ROOT / "dyadbot/examples/conversation.wav"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--temperature", type=float, default=1.0)
+    ap.add_argument("--model", default=str(ROOT / "dyadbot/models/default"))
     a = ap.parse_args()
-    model = load_model(ROOT / "dyadbot/models/default")
+    model = load_model(a.model)
     settings = GenerationSettings(SamplingSettings(a.temperature, seed=a.seed))
     off = generate(model, load_conversation(a.input), settings)
     other = generate(model, load_conversation(a.input), GenerationSettings(SamplingSettings(a.temperature, seed=a.seed + 1)))
