@@ -96,3 +96,28 @@ def test_the_training_voice_itself_is_barely_moved():
     def size(f):
         return np.abs(VoiceNormaliser(stats).push(stats.apply(f))[-1, a:b] * stats.std[a:b]).mean()
     assert size(own) < 0.1 * size(far)
+
+
+def test_training_hears_each_voice_as_the_generator_does(stats):
+    """`transformer.voice_normalise`: the trainer's speaker rows are the rows the generator
+    feeds the transformer (pushed as they arrive from the recording's start), and only
+    with the option on."""
+    pytest.importorskip("torch")
+    from dataclasses import replace
+    from types import SimpleNamespace
+
+    from dyadbot.errors import InputError
+    from dyadbot.training.data import Segment
+    from dyadbot.training.train_transformer import speaker_rows, tokenize
+
+    feats = extract_features(_voice(200, 0.3, seconds=4.0, seed=7), SR)  # brighter than the reference
+    clip, n = SimpleNamespace(features=(feats,)), feats.n_frames
+    seg = Segment(0, 0, n // 2, n)
+    plain = stats.apply(feats)
+    norm = VoiceNormaliser(stats)
+    heard = np.concatenate([c + norm.push(c) for c in np.array_split(plain, 7)])
+    np.testing.assert_allclose(speaker_rows(clip, 0, seg, stats, voice=True), heard[n // 2:], atol=1e-6)
+    np.testing.assert_array_equal(speaker_rows(clip, 0, seg, stats), plain[n // 2:])
+    assert np.abs(heard[n // 2:] - plain[n // 2:]).max() > 0.1  # the brighter voice was moved
+    with pytest.raises(InputError, match="voice_normalise needs feature statistics with the voiced_mel"):
+        tokenize([], [], {}, replace(stats, voiced_mel=None), ["mel"], None, 10, 8, 4, voice=True)

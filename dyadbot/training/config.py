@@ -140,6 +140,10 @@ class TransformerConfig:
     style_window: int = 90  # frames of mel the style encoder reads (3 s)
     style_dim: int = 64
     id_dim: int = 32
+    # train on each speaker's voice moved onto the training voices' envelope, exactly as the
+    # generator moves every voice it hears (dyadbot.audio.voice, decision 22); off: the
+    # voices as recorded, as every shipped model was trained
+    voice_normalise: bool = False
     optim: OptimConfig = field(default_factory=lambda: OptimConfig(steps=1500, lr=3e-4,
                                                                   weight_decay=0.01, warmup=100))
 

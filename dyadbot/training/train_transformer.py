@@ -26,6 +26,7 @@ import torch
 from torch.utils.data import Dataset, default_collate
 
 from dyadbot.audio import FeatureConfig, FeatureStats
+from dyadbot.audio.voice import VoiceNormaliser
 from dyadbot.errors import InputError
 from dyadbot.modelformat.parts import TOKEN_ORDER, stream
 from dyadbot.training import checkpoint as ck
@@ -193,9 +194,13 @@ def evaluate_tokens(model: ChainGenerator, batch: Mapping[str, torch.Tensor]) ->
 
 def tokenize(clips: Sequence[Clip], segments: Sequence[Segment], vqs: Mapping[str, torch.nn.Module],
              stats: FeatureStats, feature_names: Sequence[str], ids: IdentityTable,
-             n_expr: int, steps: int, window: int) -> list[TokenClip]:
+             n_expr: int, steps: int, window: int, voice: bool = False) -> list[TokenClip]:
     """Token clips of every segment pairing in which the speaker speaks: both pairings of a
-    two-person clip, the one person of a speaker-only clip (listener streams absent)."""
+    two-person clip, the one person of a speaker-only clip (listener streams absent).
+    With `voice`, the speaker's features are voice-normalised as the generator does it."""
+    if voice and stats.voiced_mel is None:
+        raise InputError("transformer.voice_normalise needs feature statistics with the "
+                         "voiced_mel reference (fitted from features with mel and voiced columns)")
     cols, mel_cols = content_columns(stats, feature_names), content_columns(stats, ["mel"])
     by_clip: dict[int, dict[int, Segment]] = {}
     for seg in segments:
@@ -222,12 +227,23 @@ def tokenize(clips: Sequence[Clip], segments: Sequence[Segment], vqs: Mapping[st
             codes = np.stack([_encode(vqs[name], clips, who[stream(name).role], stream(name).part,
                                       n_expr) if present[k] else np.zeros(n // window, np.int64)
                               for k, name in enumerate(TOKEN_ORDER)], axis=1)
-            full = stats.apply(segment_features(clip.features[p], seg.start, seg.end))
+            full = speaker_rows(clip, p, seg, stats, voice)
             names = clip.motion.names
             listener = UNKNOWN_IDENTITY if q is None else ids.id(names[q])
             out.append(TokenClip(codes, full[:, cols], full[:, mel_cols], ids.id(names[p]),
                                  listener, starts, present))
     return out
+
+
+def speaker_rows(clip: Clip, person: int, seg: Segment, stats: FeatureStats,
+                 voice: bool = False) -> np.ndarray:
+    """Normalised feature rows of `seg` of `person`'s audio. With `voice`, moved onto the
+    reference voice as the generator moves them: causally from the clip's first frame, as
+    a conversation is heard from its start."""
+    if not voice:
+        return stats.apply(segment_features(clip.features[person], seg.start, seg.end))
+    rows = stats.apply(segment_features(clip.features[person], 0, seg.end))
+    return (rows + VoiceNormaliser(stats).push(rows))[seg.start:]
 
 
 @torch.no_grad()
@@ -275,7 +291,8 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
     mcfg = chain_config(cfg, feature_dim, len(ids) - 1, max(sizes), n_mels)
     mcfg = ChainConfig.from_dict({**mcfg.to_dict(), "codebook_sizes": [
         int(vqs[s].cfg.codebook_size) for s in TOKEN_ORDER]})
-    args = (stats, cfg.transformer.features, ids, cfg.n_expr, mcfg.block_steps, windows.pop())
+    args = (stats, cfg.transformer.features, ids, cfg.n_expr, mcfg.block_steps, windows.pop(),
+            cfg.transformer.voice_normalise)
     train_data = tokenize(clips, split.train, vqs, *args)
     if not train_data:
         raise InputError(f"no speaker windows of {mcfg.block_steps} steps in two-person or "
