@@ -65,7 +65,9 @@ class ChainSampler:
 
     def _call(self, i: int, tokens: list[int], position: int, cond: np.ndarray) -> np.ndarray:
         pk, pv = self.caches[i]
-        logits, pk, pv = self.model.run(self.spec.stages[i].graph, {
+        graph = self.spec.stages[i].graph
+        sess = self.model.one_token_session(graph) if len(tokens) == 1 else self.model.graph(graph)
+        logits, pk, pv = sess.run(None, {
             "tokens": np.asarray([tokens], np.int64), "position": np.array(position, np.int64),
             "cond": np.ascontiguousarray(cond[None], np.float32), "past_keys": pk,
             "past_values": pv})

@@ -11,7 +11,8 @@ ONNX graph, or whose inputs and outputs do not match what the manifest says it i
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -92,9 +93,32 @@ class GeneratorModel:
     n_expr: int
     threads: int = 1  # onnxruntime threads, and the BLAS cap during generation calls
     variance: VarianceGain | None = None  # calibrated gains (`dyadbot variance`), or none
+    # graph name → a second session of a transformer step graph for one-token calls (see
+    # `one_token_session`), opened on first use
+    one_token: dict = field(default_factory=dict, repr=False)
+    _one_token_lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def graph(self, name: str):
         return self.sessions[name]
+
+    def one_token_session(self, name: str):
+        """The step graph `name` opened again with its batch and token dimensions fixed at 1,
+        for the per-slot calls that feed one token: onnxruntime then folds the graph's shape
+        arithmetic into constants (194 → 159 nodes for the default model), which cuts its
+        per-call overhead. The kernels and their inputs are the same, so are the outputs
+        (bit for bit; checked by `dyadbot generate` output hashes, docs/generator.md)."""
+        sess = self.one_token.get(name)
+        if sess is None:
+            with self._one_token_lock:
+                sess = self.one_token.get(name)
+                if sess is None:
+                    dims = self.sessions[name].get_inputs()
+                    tokens = next(a for a in dims if a.name == "tokens").shape
+                    fixed = {d: 1 for d in tokens if isinstance(d, str)}
+                    sess = _session(self.path / self.manifest.graphs[name]["file"],
+                                    self.threads, fixed)
+                    self.one_token[name] = sess
+        return sess
 
     def run(self, name: str, feed: dict[str, np.ndarray]) -> list[np.ndarray]:
         return self.sessions[name].run(None, feed)
@@ -237,18 +261,24 @@ def _chain_spec(t: dict) -> ChainSpec:
         int(cond["style_dim"]), tuple(t.get("identities") or ()))
 
 
-def _open(path: Path, ins: dict, outs: dict, threads: int):
+def _session(path: Path, threads: int, fixed_dims: dict[str, int] | None = None):
     import onnxruntime as ort
 
-    if not path.is_file():
-        raise ModelDirError(f"{path}: graph file is missing; {REEXPORT}")
     opts = ort.SessionOptions()
     opts.log_severity_level = 3
     if threads:
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
+    for dim, size in (fixed_dims or {}).items():
+        opts.add_free_dimension_override_by_name(dim, size)
+    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+
+
+def _open(path: Path, ins: dict, outs: dict, threads: int):
+    if not path.is_file():
+        raise ModelDirError(f"{path}: graph file is missing; {REEXPORT}")
     try:
-        sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        sess = _session(path, threads)
     except Exception as e:  # onnxruntime raises its own exception types
         text = " ".join(str(e).split())[:120]
         raise ModelDirError(f"{path}: not a loadable ONNX graph ({text}); {REEXPORT}") from None
