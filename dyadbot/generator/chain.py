@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from dyadbot.generator.model import GeneratorModel, StageSpec
-from dyadbot.generator.sampling import SamplingSettings, draw
+from dyadbot.generator.sampling import SamplingSettings, draw_with
 from dyadbot.modelformat.parts import TOKEN_ORDER
 
 N_STREAMS = len(TOKEN_ORDER)
@@ -46,6 +46,15 @@ class ChainSampler:
         self.groups = [call_groups(st) for st in self.spec.stages]
         self.offsets = np.asarray(self.spec.offsets, np.int64)
         self.caches = [self._empty() for _ in self.spec.stages]
+        # per stage, per call group: ([(slot index, slot)], [(row of the call's logits, target
+        # stream, logit columns)]): what `step` needs per call, worked out once
+        offs, sizes = self.spec.offsets, self.spec.sizes
+        self.plans = [[([(k, st.slots[k]) for k in group],
+                        [(j, x, slice(offs[x], offs[x] + sizes[x]))
+                         for j, k in enumerate(group) for x in st.slots[k].targets])
+                       for group in groups]
+                      for st, groups in zip(self.spec.stages, self.groups, strict=True)]
+        self.outputs = ["logits", "present_keys", "present_values"]
 
     def _empty(self) -> tuple[np.ndarray, np.ndarray]:
         c = self.spec
@@ -64,11 +73,12 @@ class ChainSampler:
         return int(code + self.offsets[slot.content])
 
     def _call(self, i: int, tokens: list[int], position: int, cond: np.ndarray) -> np.ndarray:
+        """One call of stage i: (n,) tokens with their (n, d) conditioning → (n, V) logits."""
         pk, pv = self.caches[i]
         graph = self.spec.stages[i].graph
         sess = self.model.one_token_session(graph) if len(tokens) == 1 else self.model.graph(graph)
-        logits, pk, pv = sess.run(None, {
-            "tokens": np.asarray([tokens], np.int64), "position": np.array(position, np.int64),
+        logits, pk, pv = sess.run(self.outputs, {
+            "tokens": np.array([tokens], np.int64), "position": np.array(position, np.int64),
             "cond": np.ascontiguousarray(cond[None], np.float32), "past_keys": pk,
             "past_values": pv})
         self.caches[i] = (pk, pv)
@@ -93,16 +103,29 @@ class ChainSampler:
             keep = self.n - self.overlap
             self.reset(self.codes[keep:].copy(), self.cond[keep:].copy())
         t = self.n
-        current = np.full(N_STREAMS, -1, np.int64)
-        for i, st in enumerate(self.spec.stages):
-            for group in self.groups[i]:
-                toks = [self._token(st, t, k, current) for k in group]
-                logits = self._call(i, toks, t * st.n_slots + group[0],
-                                    np.repeat(cond[None], len(group), axis=0))
-                for j, k in enumerate(group):
-                    for s in st.slots[k].targets:
-                        off, size = self.spec.offsets[s], self.spec.sizes[s]
-                        current[s] = draw(logits[j, off:off + size], self.sampling, self.rng)
-        self.codes[t], self.cond[t] = current, cond
+        spec, samp, rng = self.spec, self.sampling, self.rng
+        greedy, temperature, top_k = samp.greedy, samp.temperature, samp.top_k
+        offs = spec.offsets
+        previous = self.codes[t - 1].tolist() if t else None
+        current = [-1] * N_STREAMS
+        row = np.ascontiguousarray(cond, np.float32)[None]  # (1, d)
+        for i, st in enumerate(spec.stages):
+            for slots, draws in self.plans[i]:
+                toks = []
+                for k, slot in slots:
+                    if slot.lag:
+                        toks.append(spec.bos_id if previous is None
+                                    else previous[slot.content] + offs[slot.content])
+                    elif current[slot.content] < 0:
+                        raise RuntimeError(f"stage {st.name}: slot {k} needs a code not sampled yet")
+                    else:
+                        toks.append(current[slot.content] + offs[slot.content])
+                n = len(toks)
+                logits = self._call(i, toks, t * st.n_slots + slots[0][0],
+                                    row if n == 1 else np.repeat(row, n, axis=0))
+                for j, x, cols in draws:
+                    current[x] = draw_with(logits[j, cols], greedy, temperature, top_k, rng)
+        codes = np.asarray(current, np.int64)
+        self.codes[t], self.cond[t] = codes, cond
         self.n += 1
-        return current
+        return codes

@@ -39,13 +39,25 @@ class SamplingSettings:
 
 def draw(logits: np.ndarray, s: SamplingSettings, rng: np.random.Generator) -> int:
     """(K,) logits → one code."""
-    if s.greedy:
+    return draw_with(logits, s.greedy, s.temperature, s.top_k, rng)
+
+
+def draw_with(logits: np.ndarray, greedy: bool, temperature: float, top_k: int,
+              rng: np.random.Generator) -> int:
+    """`draw` with the settings unpacked (the chain sampler's per-slot call). The same
+    numbers as the plain expressions: in place on one float64 copy, and no division when
+    the temperature is 1 (x / 1.0 is x)."""
+    if greedy:
         return int(np.argmax(logits))
-    z = logits.astype(np.float64) / s.temperature
-    if 0 < s.top_k < z.size:
-        kth = np.partition(z, z.size - s.top_k)[z.size - s.top_k]
-        z = np.where(z < kth, -np.inf, z)
-    p = np.exp(z - z.max())
-    cdf = np.cumsum(p)
-    i = int(np.searchsorted(cdf, rng.random() * cdf[-1], side="right"))
-    return min(i, z.size - 1)
+    z = logits.astype(np.float64)
+    if temperature != 1.0:
+        z /= temperature
+    n = z.size
+    if 0 < top_k < n:
+        kth = np.partition(z, n - top_k)[n - top_k]
+        z[z < kth] = -np.inf
+    z -= z.max()
+    np.exp(z, out=z)
+    np.cumsum(z, out=z)  # the cdf
+    i = int(z.searchsorted(rng.random() * z[-1], side="right"))
+    return min(i, n - 1)
