@@ -28,6 +28,7 @@ from dyadbot.generator import (
 from dyadbot.generator.chain import ChainSampler
 from dyadbot.generator.features import normalise, person_features, speaking_flags
 from dyadbot.generator.roles import RoleTracker
+from dyadbot.modelformat.parts import TOKEN_ORDER
 from dyadbot.training.toy import toy_motion
 
 SR = 16000
@@ -307,3 +308,39 @@ def test_voice_normalisation_changes_the_body_only_where_the_model_has_the_refer
     old = dataclasses.replace(model, stats=dataclasses.replace(model.stats, voiced_mel=None))
     again = generate(old, conv, settings(seed=3))
     np.testing.assert_array_equal(again.poses, off.poses)
+
+
+def test_stacked_and_per_layer_step_caches_generate_the_same_bytes(model, tiny_model, tmp_path,
+                                                                    conversation_wav):
+    """`dyadbot export` writes the step graph with one KV cache tensor per layer; a model
+    directory with the stacked cache of the torch export (older exports, split_cache=False)
+    loads too and gives the same motion byte for byte, offline and streamed; converting it
+    (scripts/split_step_cache.py) gives the per-layer graph again."""
+    from dyadbot.modelformat.step_cache import PER_LAYER, STACKED, cache_names
+    from dyadbot.training.export import export_model_dir
+    from dyadbot.training.step_cache import split_model_dir
+
+    root = tiny_model
+    n = model.chain.n_layers
+    graph = model.chain.stages[0].graph
+    assert model.caches[graph] == cache_names(PER_LAYER, n)
+    stacked_dir = tmp_path / "stacked"
+    export_model_dir([*(root / s for s in TOKEN_ORDER), root / "face", root / "transformer"],
+                     stacked_dir, split_cache=False)
+    stacked = load_model(stacked_dir)
+    assert stacked.caches[graph] == cache_names(STACKED, n)
+    conv = load_conversation(conversation_wav)
+    for st in (settings(seed=2), settings(seed=1, temperature=0.7, top_k=5)):
+        a, b = generate(model, conv, st), generate(stacked, conv, st)
+        np.testing.assert_array_equal(a.poses, b.poses)
+        np.testing.assert_array_equal(a.expressions, b.expressions)
+    audio = np.stack(conv.signals)
+    streamed = []
+    for m in (model, stacked):
+        s = Streamer(m, settings(seed=4))
+        wins = [w for k in range(0, audio.shape[1], 2000) for w in s.push(audio[:, k:k + 2000])]
+        streamed.append(np.concatenate([w.features for w in wins + s.finish()], axis=1))
+    np.testing.assert_array_equal(*streamed)
+    assert split_model_dir(stacked_dir) == [graph]
+    assert load_model(stacked_dir).caches[graph] == cache_names(PER_LAYER, n)
+    assert split_model_dir(stacked_dir) == []

@@ -15,6 +15,7 @@ import numpy as np
 from dyadbot.generator.model import GeneratorModel, StageSpec
 from dyadbot.generator.sampling import SamplingSettings, draw_with
 from dyadbot.modelformat.parts import TOKEN_ORDER
+from dyadbot.modelformat.step_cache import STACKED, cache_names
 
 N_STREAMS = len(TOKEN_ORDER)
 
@@ -45,7 +46,11 @@ class ChainSampler:
         self.n = 0
         self.groups = [call_groups(st) for st in self.spec.stages]
         self.offsets = np.asarray(self.spec.offsets, np.int64)
-        self.caches = [self._empty() for _ in self.spec.stages]
+        # the cache's input and output names per stage: stacked (L, 1, H, P, hd) or one
+        # (1, H, P, hd) tensor per layer (dyadbot.modelformat.step_cache)
+        self.cache_io = [model.caches[st.graph] for st in self.spec.stages]
+        self.outputs = [["logits", *outs] for _, outs in self.cache_io]
+        self.caches = [self._empty(i) for i in range(len(self.spec.stages))]
         # per stage, per call group: ([(slot index, slot)], [(row of the call's logits, target
         # stream, logit columns)]): what `step` needs per call, worked out once
         offs, sizes = self.spec.offsets, self.spec.sizes
@@ -54,12 +59,12 @@ class ChainSampler:
                          for j, k in enumerate(group) for x in st.slots[k].targets])
                        for group in groups]
                       for st, groups in zip(self.spec.stages, self.groups, strict=True)]
-        self.outputs = ["logits", "present_keys", "present_values"]
 
-    def _empty(self) -> tuple[np.ndarray, np.ndarray]:
-        c = self.spec
-        z = np.zeros((c.n_layers, 1, c.n_heads, 0, c.head_dim), np.float32)
-        return z, z.copy()
+    def _empty(self, i: int) -> tuple[np.ndarray, ...]:
+        c, names = self.spec, self.cache_io[i][0]
+        stacked = names == cache_names(STACKED, c.n_layers)[0]
+        shape = (c.n_layers, 1, c.n_heads, 0, c.head_dim) if stacked else (1, c.n_heads, 0, c.head_dim)
+        return tuple(np.zeros(shape, np.float32) for _ in names)
 
     def _token(self, stage: StageSpec, t: int, k: int, current: np.ndarray) -> int:
         slot = stage.slots[k]
@@ -74,19 +79,18 @@ class ChainSampler:
 
     def _call(self, i: int, tokens: list[int], position: int, cond: np.ndarray) -> np.ndarray:
         """One call of stage i: (n,) tokens with their (n, d) conditioning → (n, V) logits."""
-        pk, pv = self.caches[i]
         graph = self.spec.stages[i].graph
         sess = self.model.one_token_session(graph) if len(tokens) == 1 else self.model.graph(graph)
-        logits, pk, pv = sess.run(self.outputs, {
-            "tokens": np.array([tokens], np.int64), "position": np.array(position, np.int64),
-            "cond": np.ascontiguousarray(cond[None], np.float32), "past_keys": pk,
-            "past_values": pv})
-        self.caches[i] = (pk, pv)
-        return logits[0]
+        feed = {"tokens": np.array([tokens], np.int64), "position": np.array(position, np.int64),
+                "cond": np.ascontiguousarray(cond[None], np.float32)}
+        feed.update(zip(self.cache_io[i][0], self.caches[i], strict=True))
+        out = sess.run(self.outputs[i], feed)
+        self.caches[i] = tuple(out[1:])
+        return out[0][0]
 
     def reset(self, codes: np.ndarray | None = None, cond: np.ndarray | None = None) -> None:
         """A fresh cache, primed with (H, 5) known codes and their (H, d) conditioning."""
-        self.caches = [self._empty() for _ in self.spec.stages]
+        self.caches = [self._empty(i) for i in range(len(self.spec.stages))]
         self.n = 0
         if codes is None or len(codes) == 0:
             return

@@ -24,6 +24,7 @@ from dyadbot.generator.errors import ModelDirError
 from dyadbot.generator.variance import VarianceGain, from_manifest
 from dyadbot.modelformat.manifest import MANIFEST_FILE, Manifest
 from dyadbot.modelformat.parts import TOKEN_ORDER
+from dyadbot.modelformat.step_cache import STACKED, cache_names, layout_of
 
 REEXPORT = "re-export it with `dyadbot export` (docs/training.md)"
 
@@ -93,6 +94,9 @@ class GeneratorModel:
     n_expr: int
     threads: int = 1  # onnxruntime threads, and the BLAS cap during generation calls
     variance: VarianceGain | None = None  # calibrated gains (`dyadbot variance`), or none
+    # step graph name → (cache input names, cache output names), keys before values: the
+    # stacked or the per-layer cache (dyadbot.modelformat.step_cache)
+    caches: dict[str, tuple[list[str], list[str]]] = field(default_factory=dict)
     # graph name → a second session of a transformer step graph for one-token calls (see
     # `one_token_session`), opened on first use
     one_token: dict = field(default_factory=dict, repr=False)
@@ -194,7 +198,7 @@ def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel
         raise ModelDirError(f"{where}: face regressor and listener face VQ-VAE differ in width; "
                             f"{REEXPORT}")
 
-    expect: dict[str, tuple[dict, dict]] = {}
+    expect: dict = {}  # graph name → (inputs, outputs) or a function of its session giving them
     for s in TOKEN_ORDER:
         expect[m.streams[s]["encoder"]] = ({"motion": dims[s]}, {"indices": None})
         expect[m.streams[s]["decoder"]] = ({"indices": None}, {"motion": dims[s]})
@@ -203,20 +207,19 @@ def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel
     expect[g["style"]] = ({"mel": n_mels}, {"style": chain.style_dim})
     expect[g["audio"]] = ({"features": feature_dim, "style": chain.style_dim, "speaker_id": None,
                            "listener_id": None}, {"cond": chain.d_model})
+    caches: dict[str, tuple[list[str], list[str]]] = {}
     for st in chain.stages:
-        expect[st.graph] = ({"tokens": None, "position": None, "cond": chain.d_model,
-                             "past_keys": chain.head_dim, "past_values": chain.head_dim},
-                            {"logits": chain.vocab_size, "present_keys": chain.head_dim,
-                             "present_values": chain.head_dim})
+        expect[st.graph] = lambda sess, graph=st.graph: _step_io(chain, sess, graph, caches)
     sessions = {}
-    for name, (ins, outs) in expect.items():
+    for name, io in expect.items():
         info = m.graphs.get(name)
         if info is None:
             raise ModelDirError(f"{where}: names graph {name!r} but does not list it; {REEXPORT}")
-        sessions[name] = _open(root / info["file"], ins, outs, threads)
+        sessions[name] = _open(root / info["file"], io, threads)
     model = GeneratorModel(root, m, sessions, fcfg, stats, cond_cols, mel_cols, face_cols, chain,
                            dims, {}, face_reach + 1, tuple(m.face.get("identities", [])),
-                           int(m.window), float(m.fps), int(m.n_expr), int(threads))
+                           int(m.window), float(m.fps), int(m.n_expr), int(threads),
+                           caches=caches)
     model.decoder_reach.update({s: _probe_reach(model, s) for s in TOKEN_ORDER})
     spans = part_spans(dims)
     try:
@@ -274,7 +277,22 @@ def _session(path: Path, threads: int, fixed_dims: dict[str, int] | None = None)
     return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
 
 
-def _open(path: Path, ins: dict, outs: dict, threads: int):
+def _step_io(chain: ChainSpec, sess, graph: str, caches: dict) -> tuple[dict, dict]:
+    """A step graph's expected inputs and outputs (name → width), for the cache layout its
+    inputs name (stacked or per layer; an unknown one is checked as stacked); records the
+    layout's cache names in `caches`."""
+    n = chain.n_layers
+    layout = layout_of({a.name for a in sess.get_inputs()}, n) or STACKED
+    ins, outs = cache_names(layout, n)
+    caches[graph] = (ins, outs)
+    return ({"tokens": None, "position": None, "cond": chain.d_model,
+             **dict.fromkeys(ins, chain.head_dim)},
+            {"logits": chain.vocab_size, **dict.fromkeys(outs, chain.head_dim)})
+
+
+def _open(path: Path, io, threads: int):
+    """Open a graph and check its inputs and outputs: `io` is (inputs, outputs), each
+    name → last-axis width or None, or a function of the session that gives them."""
     if not path.is_file():
         raise ModelDirError(f"{path}: graph file is missing; {REEXPORT}")
     try:
@@ -282,6 +300,7 @@ def _open(path: Path, ins: dict, outs: dict, threads: int):
     except Exception as e:  # onnxruntime raises its own exception types
         text = " ".join(str(e).split())[:120]
         raise ModelDirError(f"{path}: not a loadable ONNX graph ({text}); {REEXPORT}") from None
+    ins, outs = io(sess) if callable(io) else io
     for kind, want, got in (("input", ins, sess.get_inputs()), ("output", outs, sess.get_outputs())):
         have = {a.name: a.shape for a in got}
         if set(have) != set(want):

@@ -11,7 +11,8 @@ largest difference is stored in the manifest, and one above 1e-4 (or a differing
 index that is not a near-tie of two codes) stops the export. `int8=True` then quantises every graph's weights with
 onnxruntime.quantization.quantize_dynamic (the manifest records its error against torch).
 Transformer checkpoints are exported by `dyadbot.training.export_transformer.export(ckpt,
-out_dir) -> ExportPart`, found by the checkpoint kind. The folder is assembled beside the
+out_dir) -> ExportPart`, found by the checkpoint kind; their step graphs are then rewritten
+to a per-layer KV cache (`dyadbot.training.step_cache`, the same numbers). The folder is assembled beside the
 target and renamed into place, so a failed export leaves no partial model directory.
 """
 
@@ -264,8 +265,12 @@ def _exporter(kind: str, where: Path) -> Callable[[ck.Checkpoint, Path], ExportP
 # --- the model directory -------------------------------------------------------------------
 
 def export_model_dir(checkpoints: Sequence[str | Path], out_dir: str | Path,
-                     int8: bool = False) -> Manifest:
-    """Export every checkpoint (files, run folders, folders of run folders) into `out_dir`."""
+                     int8: bool = False, split_cache: bool = True) -> Manifest:
+    """Export every checkpoint (files, run folders, folders of run folders) into `out_dir`.
+
+    The transformer's step graphs are then rewritten to carry their KV cache as one tensor
+    per layer (`dyadbot.training.step_cache`, checked bit-identical; `split_cache=False`
+    keeps the stacked cache the torch export writes, which the runtime reads too)."""
     out_dir = Path(out_dir)
     if out_dir.exists() and (not out_dir.is_dir() or (any(out_dir.iterdir())
                                                       and not (out_dir / MANIFEST_FILE).is_file())):
@@ -293,6 +298,12 @@ def export_model_dir(checkpoints: Sequence[str | Path], out_dir: str | Path,
                 errs = {k: v for check in part.checks for k, v in check(tmp).items()}
                 for g in part.graphs:
                     g.int8_max_abs = errs.get(g.name)
+        if split_cache:
+            from dyadbot.training.step_cache import split_part
+
+            for part in parts:
+                if part.kind == "transformer":
+                    split_part(tmp, part.section["transformer"], part.graphs)
         manifest = build_manifest(loaded, parts)
         manifest.save(tmp)
     return manifest
