@@ -3,6 +3,7 @@ the torch reference sampler, role swaps, windows, streaming, emotion editing, tu
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -310,37 +311,49 @@ def test_voice_normalisation_changes_the_body_only_where_the_model_has_the_refer
     np.testing.assert_array_equal(again.poses, off.poses)
 
 
-def test_stacked_and_per_layer_step_caches_generate_the_same_bytes(model, tiny_model, tmp_path,
-                                                                    conversation_wav):
-    """`dyadbot export` writes the step graph with one KV cache tensor per layer; a model
-    directory with the stacked cache of the torch export (older exports, split_cache=False)
-    loads too and gives the same motion byte for byte, offline and streamed; converting it
-    (scripts/split_step_cache.py) gives the per-layer graph again."""
+def test_rewritten_graphs_generate_the_same_bytes(model, tiny_model, tmp_path, conversation_wav):
+    """`dyadbot export` rewrites the graphs to run faster with the same numbers (int8
+    ConvInteger as MatMulInteger, the step graph's KV cache per layer; docs/generator.md,
+    "Speed"). An int8 model directory as the quantiser wrote it (rewrite=False: ConvInteger,
+    stacked cache, what older exports hold) and its rewritten copy
+    (scripts/rewrite_graphs.py) give the same motion byte for byte, offline and streamed."""
+    import shutil
+
+    import onnx
+
     from dyadbot.modelformat.step_cache import PER_LAYER, STACKED, cache_names
     from dyadbot.training.export import export_model_dir
-    from dyadbot.training.step_cache import split_model_dir
+    from dyadbot.training.graph_rewrites import rewrite_model_dir
 
-    root = tiny_model
     n = model.chain.n_layers
     graph = model.chain.stages[0].graph
-    assert model.caches[graph] == cache_names(PER_LAYER, n)
-    stacked_dir = tmp_path / "stacked"
-    export_model_dir([*(root / s for s in TOKEN_ORDER), root / "face", root / "transformer"],
-                     stacked_dir, split_cache=False)
-    stacked = load_model(stacked_dir)
-    assert stacked.caches[graph] == cache_names(STACKED, n)
+    assert model.caches[graph] == cache_names(PER_LAYER, n)  # the fixture's export rewrote it
+    plain_dir, fast_dir = tmp_path / "plain", tmp_path / "fast"
+    export_model_dir([*(tiny_model / s for s in TOKEN_ORDER), tiny_model / "face",
+                      tiny_model / "transformer"], plain_dir, int8=True, rewrite=False)
+    shutil.copytree(plain_dir, fast_dir)
+    done = rewrite_model_dir(fast_dir)
+    assert graph in done and "face_regressor" in done and len(done) == len(os.listdir(fast_dir)) - 1
+    assert rewrite_model_dir(fast_dir) == []
+
+    def ops(folder, name):
+        return {nd.op_type for nd in onnx.load(str(folder / f"{name}.onnx")).graph.node}
+
+    assert "ConvInteger" in ops(plain_dir, "face_regressor")
+    assert "ConvInteger" not in ops(fast_dir, "face_regressor")
+    plain, fast = load_model(plain_dir), load_model(fast_dir)
+    assert plain.caches[graph] == cache_names(STACKED, n)
+    assert fast.caches[graph] == cache_names(PER_LAYER, n)
+    assert plain.decoder_reach == fast.decoder_reach
     conv = load_conversation(conversation_wav)
     for st in (settings(seed=2), settings(seed=1, temperature=0.7, top_k=5)):
-        a, b = generate(model, conv, st), generate(stacked, conv, st)
+        a, b = generate(plain, conv, st), generate(fast, conv, st)
         np.testing.assert_array_equal(a.poses, b.poses)
         np.testing.assert_array_equal(a.expressions, b.expressions)
     audio = np.stack(conv.signals)
     streamed = []
-    for m in (model, stacked):
+    for m in (plain, fast):
         s = Streamer(m, settings(seed=4))
         wins = [w for k in range(0, audio.shape[1], 2000) for w in s.push(audio[:, k:k + 2000])]
         streamed.append(np.concatenate([w.features for w in wins + s.finish()], axis=1))
     np.testing.assert_array_equal(*streamed)
-    assert split_model_dir(stacked_dir) == [graph]
-    assert load_model(stacked_dir).caches[graph] == cache_names(PER_LAYER, n)
-    assert split_model_dir(stacked_dir) == []

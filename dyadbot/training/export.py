@@ -11,8 +11,8 @@ largest difference is stored in the manifest, and one above 1e-4 (or a differing
 index that is not a near-tie of two codes) stops the export. `int8=True` then quantises every graph's weights with
 onnxruntime.quantization.quantize_dynamic (the manifest records its error against torch).
 Transformer checkpoints are exported by `dyadbot.training.export_transformer.export(ckpt,
-out_dir) -> ExportPart`, found by the checkpoint kind; their step graphs are then rewritten
-to a per-layer KV cache (`dyadbot.training.step_cache`, the same numbers). The folder is assembled beside the
+out_dir) -> ExportPart`, found by the checkpoint kind. Last, the graphs are rewritten to run
+faster with the same numbers (`dyadbot.training.graph_rewrites`). The folder is assembled beside the
 target and renamed into place, so a failed export leaves no partial model directory.
 """
 
@@ -265,12 +265,13 @@ def _exporter(kind: str, where: Path) -> Callable[[ck.Checkpoint, Path], ExportP
 # --- the model directory -------------------------------------------------------------------
 
 def export_model_dir(checkpoints: Sequence[str | Path], out_dir: str | Path,
-                     int8: bool = False, split_cache: bool = True) -> Manifest:
+                     int8: bool = False, rewrite: bool = True) -> Manifest:
     """Export every checkpoint (files, run folders, folders of run folders) into `out_dir`.
 
-    The transformer's step graphs are then rewritten to carry their KV cache as one tensor
-    per layer (`dyadbot.training.step_cache`, checked bit-identical; `split_cache=False`
-    keeps the stacked cache the torch export writes, which the runtime reads too)."""
+    The graphs are then rewritten to run faster with the same numbers
+    (`dyadbot.training.graph_rewrites`: int8 ConvInteger as MatMulInteger, the step graphs'
+    KV cache per layer; each checked bit-identical); `rewrite=False` keeps them as the torch
+    export and the quantiser wrote them, which the runtime reads too."""
     out_dir = Path(out_dir)
     if out_dir.exists() and (not out_dir.is_dir() or (any(out_dir.iterdir())
                                                       and not (out_dir / MANIFEST_FILE).is_file())):
@@ -298,14 +299,13 @@ def export_model_dir(checkpoints: Sequence[str | Path], out_dir: str | Path,
                 errs = {k: v for check in part.checks for k, v in check(tmp).items()}
                 for g in part.graphs:
                     g.int8_max_abs = errs.get(g.name)
-        if split_cache:
-            from dyadbot.training.step_cache import split_part
-
-            for part in parts:
-                if part.kind == "transformer":
-                    split_part(tmp, part.section["transformer"], part.graphs)
         manifest = build_manifest(loaded, parts)
         manifest.save(tmp)
+        if rewrite:
+            from dyadbot.training.graph_rewrites import rewrite_model_dir
+
+            if rewrite_model_dir(tmp):
+                manifest = Manifest.load(tmp)
     return manifest
 
 

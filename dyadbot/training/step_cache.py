@@ -5,8 +5,8 @@ into a Split, a copy of the whole cache) and stacks the layers' new caches into
 `present_keys` (another copy). This rewrite feeds each layer's past as its own input and
 returns each layer's concatenated cache as its own output; every other node, weight and
 quantisation parameter is untouched, so the logits and caches are the same numbers
-(`check_same` compares them bit for bit on random inputs, and `dyadbot export` refuses a
-graph where they differ). Measured on the default model: 0.86–0.88× the time of a block of
+(`check_same` compares them bit for bit on random inputs before `dyadbot export` or
+scripts/rewrite_graphs.py replaces a file, `dyadbot.training.graph_rewrites`). Measured on the default model: 0.86–0.88× the time of a block of
 chain calls (docs/generator.md, "Speed").
 
     split_cache(Path("transformer_step.onnx"), n_layers=4)   # in place
@@ -231,7 +231,7 @@ def describe(inputs: dict[str, str], outputs: dict[str, str], n_layers: int
     return new_in, new_out
 
 
-def _max_tokens(transformer: dict, stage: dict) -> int:
+def max_tokens(transformer: dict, stage: dict) -> int:
     """Positions a stage's cache holds when full: block_steps × its slots."""
     return int(transformer["block_steps"]) * len(stage["layout"]["slots"])
 
@@ -239,59 +239,3 @@ def _max_tokens(transformer: dict, stage: dict) -> int:
 def _index(name: str) -> int:
     return int(name.rsplit("_", 1)[1])
 
-
-def split_part(folder: Path, transformer: dict, graphs: list) -> None:
-    """`dyadbot export`: rewrite every stage's step graph in `folder` to the per-layer cache,
-    checked bit-identical; `graphs` are the part's GraphInfo (descriptions updated)."""
-    c = transformer["cache"]
-    n = int(c["n_layers"])
-    for st in transformer["stages"]:
-        g = next(g for g in graphs if g.name == Path(st["graph"]).stem)
-        path = Path(folder) / g.file
-        out = path.with_name(path.name + ".layers")
-        split_cache(path, n, out)
-        check_same(path, out, n, int(c["n_heads"]), int(c["head_dim"]),
-                   int(transformer["config"]["d_model"]), int(transformer["vocab_size"]) + 1,
-                   _max_tokens(transformer, st))
-        out.replace(path)
-        g.inputs, g.outputs = describe(g.inputs, g.outputs, n)
-
-
-def split_model_dir(root: Path) -> list[str]:
-    """Rewrite a model directory's stacked step graphs to the per-layer cache in place (each
-    checked bit-identical first) and update the manifest's descriptions of them; returns the
-    graphs rewritten (none when they already are per layer)."""
-    import onnxruntime as ort
-
-    from dyadbot.modelformat.manifest import Manifest
-    from dyadbot.modelformat.step_cache import layout_of
-
-    root = Path(root)
-    m = Manifest.load(root)
-    t = m.transformer
-    n = int(t["cache"]["n_layers"])
-    done = []
-    for st in t["stages"]:
-        info = m.graphs[st["graph"]]
-        path = root / info["file"]
-        opts = ort.SessionOptions()
-        opts.log_severity_level = 3
-        names = {a.name for a in ort.InferenceSession(str(path), opts, providers=[
-            "CPUExecutionProvider"]).get_inputs()}
-        if layout_of(names, n) != STACKED:
-            continue
-        out = path.with_name(path.name + ".layers")
-        split_cache(path, n, out)
-        try:
-            check_same(path, out, n, int(t["cache"]["n_heads"]), int(t["cache"]["head_dim"]),
-                       int(t["config"]["d_model"]), int(t["vocab_size"]) + 1,
-                       _max_tokens(t, st))
-        except ValueError:
-            out.unlink()
-            raise
-        out.replace(path)
-        info["inputs"], info["outputs"] = describe(info["inputs"], info["outputs"], n)
-        done.append(st["graph"])
-    if done:
-        m.save(root)
-    return done
