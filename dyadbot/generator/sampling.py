@@ -58,6 +58,6 @@ def draw_with(logits: np.ndarray, greedy: bool, temperature: float, top_k: int,
         z[z < kth] = -np.inf
     z -= z.max()
     np.exp(z, out=z)
-    np.cumsum(z, out=z)  # the cdf
+    np.add.accumulate(z, out=z)  # the cdf (np.cumsum without its Python layer)
     i = int(z.searchsorted(rng.random() * z[-1], side="right"))
     return min(i, n - 1)
