@@ -13,8 +13,9 @@ from __future__ import annotations
 import numpy as np
 
 from dyadbot.generator.model import GeneratorModel, StageSpec
-from dyadbot.generator.sampling import SamplingSettings, draw
+from dyadbot.generator.sampling import SamplingSettings, draw_with
 from dyadbot.modelformat.parts import TOKEN_ORDER
+from dyadbot.modelformat.step_cache import STACKED, cache_names
 
 N_STREAMS = len(TOKEN_ORDER)
 
@@ -45,12 +46,25 @@ class ChainSampler:
         self.n = 0
         self.groups = [call_groups(st) for st in self.spec.stages]
         self.offsets = np.asarray(self.spec.offsets, np.int64)
-        self.caches = [self._empty() for _ in self.spec.stages]
+        # the cache's input and output names per stage: stacked (L, 1, H, P, hd) or one
+        # (1, H, P, hd) tensor per layer (dyadbot.modelformat.step_cache)
+        self.cache_io = [model.caches[st.graph] for st in self.spec.stages]
+        self.outputs = [["logits", *outs] for _, outs in self.cache_io]
+        self.caches = [self._empty(i) for i in range(len(self.spec.stages))]
+        # per stage, per call group: ([(slot index, slot)], [(row of the call's logits, target
+        # stream, logit columns)]): what `step` needs per call, worked out once
+        offs, sizes = self.spec.offsets, self.spec.sizes
+        self.plans = [[([(k, st.slots[k]) for k in group],
+                        [(j, x, slice(offs[x], offs[x] + sizes[x]))
+                         for j, k in enumerate(group) for x in st.slots[k].targets])
+                       for group in groups]
+                      for st, groups in zip(self.spec.stages, self.groups, strict=True)]
 
-    def _empty(self) -> tuple[np.ndarray, np.ndarray]:
-        c = self.spec
-        z = np.zeros((c.n_layers, 1, c.n_heads, 0, c.head_dim), np.float32)
-        return z, z.copy()
+    def _empty(self, i: int) -> tuple[np.ndarray, ...]:
+        c, names = self.spec, self.cache_io[i][0]
+        stacked = names == cache_names(STACKED, c.n_layers)[0]
+        shape = (c.n_layers, 1, c.n_heads, 0, c.head_dim) if stacked else (1, c.n_heads, 0, c.head_dim)
+        return tuple(np.zeros(shape, np.float32) for _ in names)
 
     def _token(self, stage: StageSpec, t: int, k: int, current: np.ndarray) -> int:
         slot = stage.slots[k]
@@ -64,17 +78,19 @@ class ChainSampler:
         return int(code + self.offsets[slot.content])
 
     def _call(self, i: int, tokens: list[int], position: int, cond: np.ndarray) -> np.ndarray:
-        pk, pv = self.caches[i]
-        logits, pk, pv = self.model.run(self.spec.stages[i].graph, {
-            "tokens": np.asarray([tokens], np.int64), "position": np.array(position, np.int64),
-            "cond": np.ascontiguousarray(cond[None], np.float32), "past_keys": pk,
-            "past_values": pv})
-        self.caches[i] = (pk, pv)
-        return logits[0]
+        """One call of stage i: (n,) tokens with their (n, d) conditioning → (n, V) logits."""
+        graph = self.spec.stages[i].graph
+        sess = self.model.one_token_session(graph) if len(tokens) == 1 else self.model.graph(graph)
+        feed = {"tokens": np.array([tokens], np.int64), "position": np.array(position, np.int64),
+                "cond": np.ascontiguousarray(cond[None], np.float32)}
+        feed.update(zip(self.cache_io[i][0], self.caches[i], strict=True))
+        out = sess.run(self.outputs[i], feed)
+        self.caches[i] = tuple(out[1:])
+        return out[0][0]
 
     def reset(self, codes: np.ndarray | None = None, cond: np.ndarray | None = None) -> None:
         """A fresh cache, primed with (H, 5) known codes and their (H, d) conditioning."""
-        self.caches = [self._empty() for _ in self.spec.stages]
+        self.caches = [self._empty(i) for i in range(len(self.spec.stages))]
         self.n = 0
         if codes is None or len(codes) == 0:
             return
@@ -91,16 +107,29 @@ class ChainSampler:
             keep = self.n - self.overlap
             self.reset(self.codes[keep:].copy(), self.cond[keep:].copy())
         t = self.n
-        current = np.full(N_STREAMS, -1, np.int64)
-        for i, st in enumerate(self.spec.stages):
-            for group in self.groups[i]:
-                toks = [self._token(st, t, k, current) for k in group]
-                logits = self._call(i, toks, t * st.n_slots + group[0],
-                                    np.repeat(cond[None], len(group), axis=0))
-                for j, k in enumerate(group):
-                    for s in st.slots[k].targets:
-                        off, size = self.spec.offsets[s], self.spec.sizes[s]
-                        current[s] = draw(logits[j, off:off + size], self.sampling, self.rng)
-        self.codes[t], self.cond[t] = current, cond
+        spec, samp, rng = self.spec, self.sampling, self.rng
+        greedy, temperature, top_k = samp.greedy, samp.temperature, samp.top_k
+        offs = spec.offsets
+        previous = self.codes[t - 1].tolist() if t else None
+        current = [-1] * N_STREAMS
+        row = np.ascontiguousarray(cond, np.float32)[None]  # (1, d)
+        for i, st in enumerate(spec.stages):
+            for slots, draws in self.plans[i]:
+                toks = []
+                for k, slot in slots:
+                    if slot.lag:
+                        toks.append(spec.bos_id if previous is None
+                                    else previous[slot.content] + offs[slot.content])
+                    elif current[slot.content] < 0:
+                        raise RuntimeError(f"stage {st.name}: slot {k} needs a code not sampled yet")
+                    else:
+                        toks.append(current[slot.content] + offs[slot.content])
+                n = len(toks)
+                logits = self._call(i, toks, t * st.n_slots + slots[0][0],
+                                    row if n == 1 else np.repeat(row, n, axis=0))
+                for j, x, cols in draws:
+                    current[x] = draw_with(logits[j, cols], greedy, temperature, top_k, rng)
+        codes = np.asarray(current, np.int64)
+        self.codes[t], self.cond[t] = codes, cond
         self.n += 1
-        return current
+        return codes

@@ -11,7 +11,8 @@ ONNX graph, or whose inputs and outputs do not match what the manifest says it i
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+import threading
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +24,7 @@ from dyadbot.generator.errors import ModelDirError
 from dyadbot.generator.variance import VarianceGain, from_manifest
 from dyadbot.modelformat.manifest import MANIFEST_FILE, Manifest
 from dyadbot.modelformat.parts import TOKEN_ORDER
+from dyadbot.modelformat.step_cache import STACKED, cache_names, layout_of
 
 REEXPORT = "re-export it with `dyadbot export` (docs/training.md)"
 
@@ -92,9 +94,35 @@ class GeneratorModel:
     n_expr: int
     threads: int = 1  # onnxruntime threads, and the BLAS cap during generation calls
     variance: VarianceGain | None = None  # calibrated gains (`dyadbot variance`), or none
+    # step graph name → (cache input names, cache output names), keys before values: the
+    # stacked or the per-layer cache (dyadbot.modelformat.step_cache)
+    caches: dict[str, tuple[list[str], list[str]]] = field(default_factory=dict)
+    # graph name → a second session of a transformer step graph for one-token calls (see
+    # `one_token_session`), opened on first use
+    one_token: dict = field(default_factory=dict, repr=False)
+    _one_token_lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
 
     def graph(self, name: str):
         return self.sessions[name]
+
+    def one_token_session(self, name: str):
+        """The step graph `name` opened again with its batch and token dimensions fixed at 1,
+        for the per-slot calls that feed one token: onnxruntime then folds the graph's shape
+        arithmetic into constants (194 → 159 nodes for the default model), which cuts its
+        per-call overhead. The kernels and their inputs are the same, so are the outputs
+        (bit for bit; checked by `dyadbot generate` output hashes, docs/generator.md)."""
+        sess = self.one_token.get(name)
+        if sess is None:
+            with self._one_token_lock:
+                sess = self.one_token.get(name)
+                if sess is None:
+                    dims = self.sessions[name].get_inputs()
+                    tokens = next(a for a in dims if a.name == "tokens").shape
+                    fixed = {d: 1 for d in tokens if isinstance(d, str)}
+                    sess = _session(self.path / self.manifest.graphs[name]["file"],
+                                    self.threads, fixed)
+                    self.one_token[name] = sess
+        return sess
 
     def run(self, name: str, feed: dict[str, np.ndarray]) -> list[np.ndarray]:
         return self.sessions[name].run(None, feed)
@@ -170,7 +198,7 @@ def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel
         raise ModelDirError(f"{where}: face regressor and listener face VQ-VAE differ in width; "
                             f"{REEXPORT}")
 
-    expect: dict[str, tuple[dict, dict]] = {}
+    expect: dict = {}  # graph name → (inputs, outputs) or a function of its session giving them
     for s in TOKEN_ORDER:
         expect[m.streams[s]["encoder"]] = ({"motion": dims[s]}, {"indices": None})
         expect[m.streams[s]["decoder"]] = ({"indices": None}, {"motion": dims[s]})
@@ -179,20 +207,19 @@ def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel
     expect[g["style"]] = ({"mel": n_mels}, {"style": chain.style_dim})
     expect[g["audio"]] = ({"features": feature_dim, "style": chain.style_dim, "speaker_id": None,
                            "listener_id": None}, {"cond": chain.d_model})
+    caches: dict[str, tuple[list[str], list[str]]] = {}
     for st in chain.stages:
-        expect[st.graph] = ({"tokens": None, "position": None, "cond": chain.d_model,
-                             "past_keys": chain.head_dim, "past_values": chain.head_dim},
-                            {"logits": chain.vocab_size, "present_keys": chain.head_dim,
-                             "present_values": chain.head_dim})
+        expect[st.graph] = lambda sess, graph=st.graph: _step_io(chain, sess, graph, caches)
     sessions = {}
-    for name, (ins, outs) in expect.items():
+    for name, io in expect.items():
         info = m.graphs.get(name)
         if info is None:
             raise ModelDirError(f"{where}: names graph {name!r} but does not list it; {REEXPORT}")
-        sessions[name] = _open(root / info["file"], ins, outs, threads)
+        sessions[name] = _open(root / info["file"], io, threads)
     model = GeneratorModel(root, m, sessions, fcfg, stats, cond_cols, mel_cols, face_cols, chain,
                            dims, {}, face_reach + 1, tuple(m.face.get("identities", [])),
-                           int(m.window), float(m.fps), int(m.n_expr), int(threads))
+                           int(m.window), float(m.fps), int(m.n_expr), int(threads),
+                           caches=caches)
     model.decoder_reach.update({s: _probe_reach(model, s) for s in TOKEN_ORDER})
     spans = part_spans(dims)
     try:
@@ -237,21 +264,43 @@ def _chain_spec(t: dict) -> ChainSpec:
         int(cond["style_dim"]), tuple(t.get("identities") or ()))
 
 
-def _open(path: Path, ins: dict, outs: dict, threads: int):
+def _session(path: Path, threads: int, fixed_dims: dict[str, int] | None = None):
     import onnxruntime as ort
 
-    if not path.is_file():
-        raise ModelDirError(f"{path}: graph file is missing; {REEXPORT}")
     opts = ort.SessionOptions()
     opts.log_severity_level = 3
     if threads:
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
+    for dim, size in (fixed_dims or {}).items():
+        opts.add_free_dimension_override_by_name(dim, size)
+    return ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+
+
+def _step_io(chain: ChainSpec, sess, graph: str, caches: dict) -> tuple[dict, dict]:
+    """A step graph's expected inputs and outputs (name → width), for the cache layout its
+    inputs name (stacked or per layer; an unknown one is checked as stacked); records the
+    layout's cache names in `caches`."""
+    n = chain.n_layers
+    layout = layout_of({a.name for a in sess.get_inputs()}, n) or STACKED
+    ins, outs = cache_names(layout, n)
+    caches[graph] = (ins, outs)
+    return ({"tokens": None, "position": None, "cond": chain.d_model,
+             **dict.fromkeys(ins, chain.head_dim)},
+            {"logits": chain.vocab_size, **dict.fromkeys(outs, chain.head_dim)})
+
+
+def _open(path: Path, io, threads: int):
+    """Open a graph and check its inputs and outputs: `io` is (inputs, outputs), each
+    name → last-axis width or None, or a function of the session that gives them."""
+    if not path.is_file():
+        raise ModelDirError(f"{path}: graph file is missing; {REEXPORT}")
     try:
-        sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
+        sess = _session(path, threads)
     except Exception as e:  # onnxruntime raises its own exception types
         text = " ".join(str(e).split())[:120]
         raise ModelDirError(f"{path}: not a loadable ONNX graph ({text}); {REEXPORT}") from None
+    ins, outs = io(sess) if callable(io) else io
     for kind, want, got in (("input", ins, sess.get_inputs()), ("output", outs, sess.get_outputs())):
         have = {a.name: a.shape for a in got}
         if set(have) != set(want):
