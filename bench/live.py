@@ -80,7 +80,7 @@ def main() -> int:
     ap.add_argument("--input", default=str(ROOT / "dyadbot/examples/conversation.wav"))
     ap.add_argument("--seconds", type=float, default=40.0)
     ap.add_argument("--soak-minutes", type=float, default=0.0)
-    ap.add_argument("--model", default=str(ROOT / "dyadbot/models/default"))
+    ap.add_argument("--model", default=str(ROOT / "dyadbot/models/live"))
     ap.add_argument("--realtime", action="store_true",
                     help="control threads and emulators at real-time priority (as `live --realtime`)")
     a = ap.parse_args()

@@ -39,7 +39,7 @@ def main() -> int:
     ap.add_argument("--input", default=str(ROOT / "dyadbot/examples/conversation.wav"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--temperature", type=float, default=1.0)
-    ap.add_argument("--model", default=str(ROOT / "dyadbot/models/default"))
+    ap.add_argument("--model", default=str(ROOT / "dyadbot/models/live"))
     a = ap.parse_args()
     model = load_model(a.model)
     settings = GenerationSettings(SamplingSettings(a.temperature, seed=a.seed))

@@ -89,3 +89,21 @@ def test_live_answers_two_frames_sooner_and_gives_every_frame(models):
     shift = late.chain.lookahead_frames - early.chain.lookahead_frames  # 4 - (-2) frames
     assert early_s == pytest.approx(late_s - shift / 30)
     assert late_n - early_n == pytest.approx(shift * SR / 30, abs=1)
+
+
+def test_the_shipped_live_model_answers_early_with_the_default_models_tokenizers():
+    """`dyadbot live` defaults to dyadbot/models/live (decision 24): its playout structure is
+    6 frames (200 ms) shorter than the offline default's, and it decodes the same codes
+    into the same motion (one set of tokenizers, face regressor and feature statistics)."""
+    from pathlib import Path
+
+    from dyadbot.cli.live_commands import DEFAULT_MODEL
+
+    root = Path(__file__).resolve().parents[1] / "dyadbot" / "models"
+    assert DEFAULT_MODEL == root / "live"
+    offline, live = load_model(root / "default"), load_model(root / "live")
+    assert live.chain.lookahead_frames == -2 and offline.chain.lookahead_frames == 4
+    budgets = [LiveGenerator(m, GenerationSettings(), sr=SR).budget.playout_s for m in (offline, live)]
+    assert budgets[0] - budgets[1] == pytest.approx(6 / 30)
+    for name in ("streams", "codebook_sizes", "face", "feature_normalisation"):
+        assert getattr(live.manifest, name) == getattr(offline.manifest, name), name

@@ -15,7 +15,8 @@ from dyadbot.cli.common import command, number, robots_arg
 from dyadbot.cli.hardware import EXIT_FAULT, PORT_HELP
 from dyadbot.errors import InputError
 
-DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "default"
+# the shipped live model answers each step 2 frames before its audio ends (decision 24)
+DEFAULT_MODEL = Path(__file__).resolve().parents[1] / "models" / "live"
 
 
 def cmd_devices(args) -> int:
@@ -116,7 +117,7 @@ def cmd_live(args) -> int:
         raise InputError(f"--telemetry {telemetry}: folder {Path(telemetry).parent} does not exist")
     model_dir = Path(args.model) if args.model else DEFAULT_MODEL
     if not args.model and not (DEFAULT_MODEL / "manifest.json").is_file():
-        raise InputError(f"no default model is shipped ({DEFAULT_MODEL} is missing); pass --model DIR "
+        raise InputError(f"no live model is shipped ({DEFAULT_MODEL} is missing); pass --model DIR "
                          "(docs/training.md)")
     temperature = number(args.temperature, "--temperature", 0, 100)
     top_k = int(number(args.top_k, "--top-k", 0, 1_000_000))
@@ -196,7 +197,8 @@ def register(sub) -> None:
                                       "devices: the channel on each, default 1)")
     p.add_argument("--samplerate", default="16000", help="microphone sample rate (default 16000)")
     p.add_argument("--block-ms", default="10", help="audio block (default 10 ms)")
-    p.add_argument("--model", help="model folder (default: the shipped model)")
+    p.add_argument("--model", help="model folder (default: dyadbot/models/live/, the shipped model "
+                   "that answers early; dyadbot/models/default/ hears each step to its end)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--temperature", default="1.0")
     p.add_argument("--top-k", default="0")
