@@ -100,7 +100,7 @@ def test_the_shipped_live_model_answers_early_with_the_default_models_tokenizers
     from dyadbot.cli.live_commands import DEFAULT_MODEL
 
     root = Path(__file__).resolve().parents[1] / "dyadbot" / "models"
-    assert DEFAULT_MODEL == root / "live"
+    assert root / "live" == DEFAULT_MODEL
     offline, live = load_model(root / "default"), load_model(root / "live")
     assert live.chain.lookahead_frames == -2 and offline.chain.lookahead_frames == 4
     budgets = [LiveGenerator(m, GenerationSettings(), sr=SR).budget.playout_s for m in (offline, live)]
