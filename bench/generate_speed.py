@@ -158,7 +158,7 @@ def main() -> None:
     off = offline(model_dir, args.seconds, args.threads)
     print(f"offline {off['seconds']:.0f} s: features {off['features_s']:.2f} s, engine "
           f"{off['engine_s']:.2f} s ({off['x_realtime_engine']:.1f}x), total {off['total_s']:.2f} s "
-          f"= {off['x_realtime_total']:.1f}x real time (target >= 20x)")
+          f"= {off['x_realtime_total']:.1f}x real time (target >= 30x, issue 13)")
     st = streaming(model_dir, min(args.seconds, 30.0), args.threads)
     print(f"streaming: {st['pushes']} pushes of {st['push_audio_ms']:.0f} ms audio; step p50 "
           f"{st['p50_ms']:.1f} ms, p99 {st['p99_ms']:.1f} ms, max {st['max_ms']:.1f} ms (target p99 "
