@@ -192,9 +192,13 @@ def test_the_viewer_leaves_no_threads_or_port_behind(run_folder):
 @needs_viser
 def test_ctrl_c_stops_the_command_with_exit_130_and_frees_the_port(run_folder):
     env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(ROOT), os.environ.get("PYTHONPATH")])))
-    proc = subprocess.Popen([sys.executable, "-m", "dyadbot.cli.main", "view", str(run_folder),
-                             "--port", "0"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+    # Ctrl-C as a terminal gives it: Python's own handler, even where the suite itself runs
+    # with SIGINT ignored (a background job of a non-interactive shell), which the child
+    # would inherit and so never see the signal
+    start = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+             "sys.argv = ['dyadbot'] + sys.argv[1:]; runpy.run_module('dyadbot.cli.main', run_name='__main__')")
+    proc = subprocess.Popen([sys.executable, "-c", start, "view", str(run_folder), "--port", "0"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     try:
         line = proc.stdout.readline()
         assert line.startswith("view: http://127.0.0.1:"), line + proc.stderr.read()
