@@ -22,15 +22,7 @@ import math
 import time
 from pathlib import Path
 
-import numpy as np
-
-
-def _windows(clips, segments, stream: str, n_expr: int, seq_len: int) -> np.ndarray:
-    from dyadbot.training.data import stream_windows
-
-    arrays, windows = stream_windows(clips, segments, stream, n_expr, seq_len, seq_len)
-    return np.stack([arrays[s][a - segments[s].start: a - segments[s].start + seq_len]
-                     for s, a in windows]).astype(np.float32)
+from tokenizer_capacity import _windows  # the validation windows, as that bench cuts them
 
 
 def _model(dim: int, window: int, latent: int, fsq: int, rvq: int):

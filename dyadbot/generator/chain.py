@@ -45,16 +45,15 @@ class ChainSampler:
         self.cond = np.zeros((s, self.spec.d_model), np.float32)
         self.n = 0
         self.groups = [call_groups(st) for st in self.spec.stages]
-        self.offsets = np.asarray(self.spec.offsets, np.int64)
         # the cache's input and output names per stage: stacked (L, 1, H, P, hd) or one
         # (1, H, P, hd) tensor per layer (dyadbot.modelformat.step_cache)
         self.cache_io = [model.caches[st.graph] for st in self.spec.stages]
         self.outputs = [["logits", *outs] for _, outs in self.cache_io]
         self.caches = [self._empty(i) for i in range(len(self.spec.stages))]
-        # per stage, per call group: ([(slot index, slot)], [(row of the call's logits, target
+        # per stage, per call group: (its slot indices, [(row of the call's logits, target
         # stream, logit columns)]): what `step` needs per call, worked out once
         offs, sizes = self.spec.offsets, self.spec.sizes
-        self.plans = [[([(k, st.slots[k]) for k in group],
+        self.plans = [[(group,
                         [(j, x, slice(offs[x], offs[x] + sizes[x]))
                          for j, k in enumerate(group) for x in st.slots[k].targets])
                        for group in groups]
@@ -66,16 +65,18 @@ class ChainSampler:
         shape = (c.n_layers, 1, c.n_heads, 0, c.head_dim) if stacked else (1, c.n_heads, 0, c.head_dim)
         return tuple(np.zeros(shape, np.float32) for _ in names)
 
-    def _token(self, stage: StageSpec, t: int, k: int, current: np.ndarray) -> int:
+    def _token(self, stage: StageSpec, k: int, previous, current) -> int:
+        """Input id of slot k: its stream's code of this step (`current`, -1 where not sampled
+        yet) or, for a lag-1 slot, of the step before (`previous`; None at step 0: BOS)."""
         slot = stage.slots[k]
         if slot.lag:
-            if t == 0:
+            if previous is None:
                 return self.spec.bos_id
-            return int(self.codes[t - 1, slot.content] + self.offsets[slot.content])
+            return int(previous[slot.content]) + self.spec.offsets[slot.content]
         code = current[slot.content]
         if code < 0:
             raise RuntimeError(f"stage {stage.name}: slot {k} needs a code not sampled yet")
-        return int(code + self.offsets[slot.content])
+        return int(code) + self.spec.offsets[slot.content]
 
     def _call(self, i: int, tokens: list[int], position: int, cond: np.ndarray) -> np.ndarray:
         """One call of stage i: (n,) tokens with their (n, d) conditioning → (n, V) logits."""
@@ -97,7 +98,8 @@ class ChainSampler:
         h = len(codes)
         self.codes[:h], self.cond[:h] = codes, cond
         for i, st in enumerate(self.spec.stages):
-            toks = [self._token(st, t, k, self.codes[t]) for t in range(h) for k in range(st.n_slots)]
+            toks = [self._token(st, k, self.codes[t - 1] if t else None, self.codes[t])
+                    for t in range(h) for k in range(st.n_slots)]
             self._call(i, toks, 0, np.repeat(self.cond[:h], st.n_slots, axis=0))
         self.n = h
 
@@ -107,25 +109,16 @@ class ChainSampler:
             keep = self.n - self.overlap
             self.reset(self.codes[keep:].copy(), self.cond[keep:].copy())
         t = self.n
-        spec, samp, rng = self.spec, self.sampling, self.rng
+        samp, rng = self.sampling, self.rng
         greedy, temperature, top_k = samp.greedy, samp.temperature, samp.top_k
-        offs = spec.offsets
         previous = self.codes[t - 1].tolist() if t else None
         current = [-1] * N_STREAMS
         row = np.ascontiguousarray(cond, np.float32)[None]  # (1, d)
-        for i, st in enumerate(spec.stages):
-            for slots, draws in self.plans[i]:
-                toks = []
-                for k, slot in slots:
-                    if slot.lag:
-                        toks.append(spec.bos_id if previous is None
-                                    else previous[slot.content] + offs[slot.content])
-                    elif current[slot.content] < 0:
-                        raise RuntimeError(f"stage {st.name}: slot {k} needs a code not sampled yet")
-                    else:
-                        toks.append(current[slot.content] + offs[slot.content])
+        for i, st in enumerate(self.spec.stages):
+            for group, draws in self.plans[i]:
+                toks = [self._token(st, k, previous, current) for k in group]
                 n = len(toks)
-                logits = self._call(i, toks, t * st.n_slots + slots[0][0],
+                logits = self._call(i, toks, t * st.n_slots + group[0],
                                     row if n == 1 else np.repeat(row, n, axis=0))
                 for j, x, cols in draws:
                     current[x] = draw_with(logits[j, cols], greedy, temperature, top_k, rng)
