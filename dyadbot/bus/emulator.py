@@ -160,7 +160,13 @@ class BusEmulator:
         self.servos[servo_id].trip(bits)
 
     def vanish(self) -> None:
-        """Close the pseudo-terminal: the whole port disappears."""
+        """Close the pseudo-terminal's master: the whole port disappears (its /dev/pts node
+        goes and the player's reads fail with EIO, as for an unplugged USB adapter).
+
+        The slave end stays open until stop(): while any end is open the kernel does not
+        give the pty's number to a new pty, so a player that still holds the port's lock and
+        tries to reopen the path cannot meet another program's pty under the same name (as
+        tests running in parallel processes would otherwise)."""
         self._vanish = True
         self._wake()
         if self._thread is not None:
@@ -185,7 +191,10 @@ class BusEmulator:
             request_realtime(20)
         while self._running:
             if self._vanish:
-                self._close_fds()
+                if self._master is not None:
+                    with contextlib.suppress(OSError):
+                        os.close(self._master)
+                    self._master = None
                 self.vanished_at = time.monotonic()
                 return
             now = time.monotonic()
