@@ -1,7 +1,7 @@
 """Generated speaker against the real BEAT2 talker, part by part (issue: lively, no jitter).
 
     python bench/liveliness_beat2.py [--model DIR ...] [--seeds 3] [--temperature 1] [--top-k 0]
-                                     [--smooth SIGMA]
+                                     [--smooth SIGMA] [--style-from WAV [--style-guidance G]]
 
 Generates both people's motion from the real BEAT2 recording in ../shared/data/beat2_scott
 (mono: A talks, B listens) with each model and sampling seed, and prints, for person A's
@@ -33,6 +33,9 @@ def main() -> int:
     ap.add_argument("--top-k", type=int, default=0)
     ap.add_argument("--smooth", type=float, default=None,
                     help="output smoothing sigma in frames (default: the engine's own, 2; 0 = off)")
+    ap.add_argument("--style-from", metavar="WAV", help="an emotion edit: the style of this recording")
+    ap.add_argument("--style-guidance", type=float, default=1.0,
+                    help="how far the edit pushes towards that style (default 1)")
     args = ap.parse_args()
     if not CLIP.with_suffix(".npz").is_file():
         print(f"error: {CLIP}.npz is absent (the real BEAT2 clip in ../shared/data)", file=sys.stderr)
@@ -43,6 +46,7 @@ def main() -> int:
         generate,
         load_conversation,
         load_model,
+        style_vector,
     )
     from dyadbot.importers import load_motion
     from dyadbot.liveliness import PARTS, pooled_liveliness, ratio
@@ -52,10 +56,12 @@ def main() -> int:
     conv = load_conversation(CLIP.with_suffix(".wav"))
     for folder in args.model or [str(REPO / "dyadbot" / "models" / "default")]:
         model = load_model(folder)
+        style = style_vector(model, args.style_from) if args.style_from else None
         rows = []
         for seed in range(args.seeds):
             s = GenerationSettings(SamplingSettings(args.temperature, args.top_k, seed),
-                                   smooth_sigma=args.smooth)
+                                   smooth_sigma=args.smooth, style=style,
+                                   style_guidance=args.style_guidance if args.style_from else 1.0)
             m = generate(model, conv, s)
             n = min(m.poses.shape[1], real.poses.shape[1])
             got = pooled_liveliness([(np.asarray(m.poses[0, :n]), m.fps, np.asarray(m.speaking[0, :n]))])
@@ -63,7 +69,9 @@ def main() -> int:
         smooth = "default" if args.smooth is None else f"{args.smooth:g}"
         print(f"{folder}  (temperature {args.temperature:g}, top-k {args.top_k}, smoothing "
               f"{smooth}, {args.seeds} seeds; "
-              f"mean over seeds, min-max in brackets)")
+              + (f"style from {args.style_from}, guidance {args.style_guidance:g}; "
+                 if args.style_from else "") +
+              "mean over seeds, min-max in brackets)")
         print(f"  {'part':18s} {'std ratio':>20s} {'jitter ratio':>20s}")
         for part in PARTS:
             sr = np.array([r[part].std_ratio for r in rows])

@@ -48,6 +48,7 @@ def cmd_evaluate(args) -> int:
         train_data=Path(args.train_data) if args.train_data else None, seeds=args.seeds,
         seed=args.seed, temperature=args.temperature, top_k=args.top_k,
         fgd=Path(args.fgd) if args.fgd else None, edit_clips=args.edit_clips,
+        style_guidance=args.style_guidance,
         words=not args.no_words, cache=Path(args.cache) if args.cache else None,
         max_clips=args.max_clips, progress=not args.quiet)
     result = evaluate(settings)
@@ -85,6 +86,9 @@ def register(sub) -> None:
     p.add_argument("--edit-clips", type=int, default=6,
                    help="clips generated again with a happy and a sad style (0 = no emotion "
                         "editing check; default 6)")
+    p.add_argument("--style-guidance", type=float, metavar="G",
+                   help="how far the emotion edit pushes towards the other style, as in "
+                        "`generate --style-guidance` (default: generate's, 3)")
     p.add_argument("--no-words", action="store_true", help="generate without the words.json text")
     p.add_argument("--max-clips", type=int, help="use only the first N held-out clips")
     p.add_argument("--cache", metavar="DIR",

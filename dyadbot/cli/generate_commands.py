@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -39,12 +40,21 @@ def _model_dir(arg: str | None) -> Path:
 
 def _settings(args, model):
     from dyadbot.generator import GenerationSettings, SamplingSettings, style_vector
+    from dyadbot.generator.engine import MAX_GUIDANCE
 
     sampling = SamplingSettings(float(args.temperature), int(args.top_k), int(args.seed))
     style = style_vector(model, args.style_from) if args.style_from else None
-    return GenerationSettings(sampling=sampling, style=style,
-                              variance=not getattr(args, "no_variance", False),
-                              voice=not getattr(args, "keep_voice", False))
+    settings = GenerationSettings(sampling=sampling, style=style,
+                                  variance=not getattr(args, "no_variance", False),
+                                  voice=not getattr(args, "keep_voice", False))
+    guidance = getattr(args, "style_guidance", None)
+    if guidance is not None:
+        if not args.style_from:
+            raise InputError("--style-guidance needs --style-from WAV (the style to push towards)")
+        if not 0 <= guidance <= MAX_GUIDANCE:
+            raise InputError(f"--style-guidance must be within 0–{MAX_GUIDANCE:g}, got {guidance:g}")
+        settings = dataclasses.replace(settings, style_guidance=float(guidance))
+    return settings
 
 
 def _conversation(args):
@@ -249,6 +259,9 @@ def _generation_args(p) -> None:
     p.add_argument("--top-k", type=int, default=0, help="sample from the k likeliest codes (0 = all)")
     p.add_argument("--style-from", metavar="WAV",
                    help="take the motion style (emotion) from another recording")
+    p.add_argument("--style-guidance", type=float, metavar="G",
+                   help="how far to push the motion towards --style-from's style: 0 = not at "
+                        "all, 1 = that style alone, more = further (default 3, at most 10)")
     p.add_argument("--stereo-as-two", action="store_true",
                    help="read a stereo file as A = left, B = right even when both channels carry "
                         "the same voice")

@@ -64,6 +64,7 @@ class EvalSettings:
     top_k: int = 0
     fgd: Path | None = None
     edit_clips: int = 6
+    style_guidance: float | None = None  # of the emotion edit (None: the generator's default)
     words: bool = True
     cache: Path | None = None
     max_clips: int | None = None
@@ -76,6 +77,11 @@ class EvalSettings:
             raise InputError(f"--seed must be >= 0, got {self.seed}")
         if self.edit_clips < 0:
             raise InputError(f"--edit-clips must be >= 0, got {self.edit_clips}")
+        from dyadbot.generator.engine import MAX_GUIDANCE
+
+        if self.style_guidance is not None and not 0 <= self.style_guidance <= MAX_GUIDANCE:
+            raise InputError(f"--style-guidance must be within 0–{MAX_GUIDANCE:g}, got "
+                             f"{self.style_guidance:g}")
         if self.max_clips is not None and self.max_clips < 1:
             raise InputError(f"--max-clips must be >= 1, got {self.max_clips}")
         if self.temperature < 0:
@@ -180,8 +186,14 @@ class Generator:
         if audio not in self._audio_keys:
             self._audio_keys[audio] = hashlib.sha1(audio.read_bytes()).hexdigest()
         h.update(f"{self._audio_keys[audio]}|{seed}|{self.s.temperature}|{self.s.top_k}|"
-                 f"{self.s.words}|{style_tag}".encode())
+                 f"{self.s.words}|{style_tag}|{self._guidance() if style_tag else ''}".encode())
         return h.hexdigest()[:20]
+
+    def _guidance(self) -> float:
+        from dyadbot.generator import GenerationSettings
+
+        g = self.s.style_guidance
+        return GenerationSettings().style_guidance if g is None else g
 
     def motion(self, entry: ModelEntry, clip: CorpusClip, seed: int,
                style: np.ndarray | None = None, style_tag: str = "") -> DyadMotion:
@@ -200,8 +212,10 @@ class Generator:
             if self.s.words and clip.words and any(clip.words):
                 words = [list(w) for w in clip.words] + [None] * (2 - len(clip.words))
                 conv = dataclasses.replace(conv, words=tuple(words))
-            settings = GenerationSettings(SamplingSettings(self.s.temperature, self.s.top_k, seed),
-                                          style=style)
+            settings = GenerationSettings(
+                SamplingSettings(self.s.temperature, self.s.top_k, seed), style=style)
+            if self.s.style_guidance is not None:
+                settings = dataclasses.replace(settings, style_guidance=self.s.style_guidance)
             t0 = time.perf_counter()
             motion = generate(entry.model, conv, settings)
             self.seconds += time.perf_counter() - t0

@@ -6,6 +6,10 @@ its slice of the logits (docs/chain-transformer.md). Consecutive slots whose con
 are already known go into one call. The cache holds at most `block_steps` steps; when it is
 full a fresh cache is primed with the last `overlap` steps' tokens (one call per stage), and
 `reset(history)` primes one with given tokens, which is how role swaps carry history over.
+
+With a style guidance g ≠ 1 (emotion editing, docs/generator.md) every call runs twice, on two
+caches: once with the edited conditioning and once with the conversation's own, and codes are
+drawn from own + g · (edited − own) logits (classifier-free guidance, on the style input).
 """
 
 from __future__ import annotations
@@ -36,20 +40,24 @@ def call_groups(stage: StageSpec) -> list[list[int]]:
 class ChainSampler:
     """Samples one step of the five streams' codes at a time from per-step conditioning."""
 
-    def __init__(self, model: GeneratorModel, sampling: SamplingSettings, overlap: int):
+    def __init__(self, model: GeneratorModel, sampling: SamplingSettings, overlap: int,
+                 guidance: float = 1.0):
         self.model, self.spec, self.sampling = model, model.chain, sampling
         self.rng = sampling.generator()
         s = self.spec.block_steps
         self.overlap = int(min(max(overlap, 0), s - 1))
+        self.guidance = float(guidance)
+        # conditioning branches: the one given, and with guidance the conversation's own
+        self.branches = 1 if self.guidance == 1.0 else 2
         self.codes = np.zeros((s, N_STREAMS), np.int64)  # codes of the steps in the cache
-        self.cond = np.zeros((s, self.spec.d_model), np.float32)
+        self.cond = np.zeros((s, self.branches, self.spec.d_model), np.float32)
         self.n = 0
         self.groups = [call_groups(st) for st in self.spec.stages]
         # the cache's input and output names per stage: stacked (L, 1, H, P, hd) or one
         # (1, H, P, hd) tensor per layer (dyadbot.modelformat.step_cache)
         self.cache_io = [model.caches[st.graph] for st in self.spec.stages]
         self.outputs = [["logits", *outs] for _, outs in self.cache_io]
-        self.caches = [self._empty(i) for i in range(len(self.spec.stages))]
+        self.caches = self._empty_caches()
         # per stage, per call group: (its slot indices, [(row of the call's logits, target
         # stream, logit columns)]): what `step` needs per call, worked out once
         offs, sizes = self.spec.offsets, self.spec.sizes
@@ -58,6 +66,10 @@ class ChainSampler:
                          for j, k in enumerate(group) for x in st.slots[k].targets])
                        for group in groups]
                       for st, groups in zip(self.spec.stages, self.groups, strict=True)]
+
+    def _empty_caches(self) -> list[list[tuple[np.ndarray, ...]]]:
+        """Per branch, per stage: an empty KV cache."""
+        return [[self._empty(i) for i in range(len(self.spec.stages))] for _ in range(self.branches)]
 
     def _empty(self, i: int) -> tuple[np.ndarray, ...]:
         c, names = self.spec, self.cache_io[i][0]
@@ -79,32 +91,43 @@ class ChainSampler:
         return int(code) + self.spec.offsets[slot.content]
 
     def _call(self, i: int, tokens: list[int], position: int, cond: np.ndarray) -> np.ndarray:
-        """One call of stage i: (n,) tokens with their (n, d) conditioning → (n, V) logits."""
+        """One call of stage i: (n,) tokens with their (B, n, d) conditioning per branch →
+        (n, V) logits (guided where there are two branches)."""
         graph = self.spec.stages[i].graph
         sess = self.model.one_token_session(graph) if len(tokens) == 1 else self.model.graph(graph)
-        feed = {"tokens": np.array([tokens], np.int64), "position": np.array(position, np.int64),
-                "cond": np.ascontiguousarray(cond[None], np.float32)}
-        feed.update(zip(self.cache_io[i][0], self.caches[i], strict=True))
-        out = sess.run(self.outputs[i], feed)
-        self.caches[i] = tuple(out[1:])
-        return out[0][0]
+        logits = []
+        for b in range(self.branches):
+            feed = {"tokens": np.array([tokens], np.int64), "position": np.array(position, np.int64),
+                    "cond": np.ascontiguousarray(cond[b][None], np.float32)}
+            feed.update(zip(self.cache_io[i][0], self.caches[b][i], strict=True))
+            out = sess.run(self.outputs[i], feed)
+            self.caches[b][i] = tuple(out[1:])
+            logits.append(out[0][0])
+        if self.branches == 1:
+            return logits[0]
+        edited, own = logits
+        return own + self.guidance * (edited - own)
 
     def reset(self, codes: np.ndarray | None = None, cond: np.ndarray | None = None) -> None:
-        """A fresh cache, primed with (H, 5) known codes and their (H, d) conditioning."""
-        self.caches = [self._empty(i) for i in range(len(self.spec.stages))]
+        """A fresh cache, primed with (H, 5) known codes and their (H, B, d) conditioning
+        ((H, d) with one branch)."""
+        self.caches = self._empty_caches()
         self.n = 0
         if codes is None or len(codes) == 0:
             return
         h = len(codes)
-        self.codes[:h], self.cond[:h] = codes, cond
+        self.codes[:h] = codes
+        self.cond[:h] = np.asarray(cond, np.float32).reshape(h, self.branches, -1)
+        per_branch = self.cond[:h].transpose(1, 0, 2)  # (B, H, d)
         for i, st in enumerate(self.spec.stages):
             toks = [self._token(st, k, self.codes[t - 1] if t else None, self.codes[t])
                     for t in range(h) for k in range(st.n_slots)]
-            self._call(i, toks, 0, np.repeat(self.cond[:h], st.n_slots, axis=0))
+            self._call(i, toks, 0, np.repeat(per_branch, st.n_slots, axis=1))
         self.n = h
 
     def step(self, cond: np.ndarray) -> np.ndarray:
-        """Sample the next step's (5,) codes (TOKEN_ORDER) given its (d,) conditioning."""
+        """Sample the next step's (5,) codes (TOKEN_ORDER) given its (d,) conditioning, or
+        (B, d): one row per branch."""
         if self.n == self.spec.block_steps:
             keep = self.n - self.overlap
             self.reset(self.codes[keep:].copy(), self.cond[keep:].copy())
@@ -113,13 +136,14 @@ class ChainSampler:
         greedy, temperature, top_k = samp.greedy, samp.temperature, samp.top_k
         previous = self.codes[t - 1].tolist() if t else None
         current = [-1] * N_STREAMS
-        row = np.ascontiguousarray(cond, np.float32)[None]  # (1, d)
+        cond = np.asarray(cond, np.float32).reshape(self.branches, -1)
+        row = np.ascontiguousarray(cond[:, None])  # (B, 1, d)
         for i, st in enumerate(self.spec.stages):
             for group, draws in self.plans[i]:
                 toks = [self._token(st, k, previous, current) for k in group]
                 n = len(toks)
                 logits = self._call(i, toks, t * st.n_slots + group[0],
-                                    row if n == 1 else np.repeat(row, n, axis=0))
+                                    row if n == 1 else np.repeat(row, n, axis=1))
                 for j, x, cols in draws:
                     current[x] = draw_with(logits[j, cols], greedy, temperature, top_k, rng)
         codes = np.asarray(current, np.int64)

@@ -43,6 +43,10 @@ ROLE_STREAMS = {role: {part: STREAMS[f"{role}_{part}"].name if (role, part) in S
                        for part in PARTS} for role in ROLES}
 
 
+DEFAULT_STYLE_GUIDANCE = 3.0  # the emotion edit's push: 3× the style's own effect (measured)
+MAX_GUIDANCE = 10.0  # style guidance above this leaves the motion the model knows
+
+
 @dataclass(frozen=True)
 class GenerationSettings:
     """How to generate; `None` sizes come from the model."""
@@ -53,6 +57,10 @@ class GenerationSettings:
     fade_frames: int = 8
     min_turn_steps: int = 4
     style: np.ndarray | None = None  # (style_dim,) fixed style vector (emotion editing)
+    # how far to push the motion towards `style`: codes are drawn from own + g·(styled − own)
+    # logits, own = the conversation's own style (1: the styled logits alone; 0: no edit;
+    # docs/generator.md, "Emotion editing"). Unused without a style.
+    style_guidance: float = DEFAULT_STYLE_GUIDANCE
     chunk_steps: int = 64  # most steps handled per graph call when much input is waiting
     # Gaussian smoothing of the body and hands, in frames (0: off; None: the engine mode's
     # default, `Mode.smooth_sigma`); frames wait ceil(2·sigma) more (generator.smoothing)
@@ -142,7 +150,12 @@ class Engine:
         self.cond: dict[int, np.ndarray] = {}
         self.cond_next = 0
         self.step_next = 0
-        self.sampler = ChainSampler(model, self.s.sampling, self.overlap)
+        guidance = float(self.s.style_guidance)
+        if not 0.0 <= guidance <= MAX_GUIDANCE:
+            raise ValueError(f"style guidance {guidance:g} is outside 0–{MAX_GUIDANCE:g}")
+        if self.s.style is None:
+            guidance = 1.0  # nothing to push towards: the conversation's own style alone
+        self.sampler = ChainSampler(model, self.s.sampling, self.overlap, guidance)
         self.segments: list[list[Segment]] = [[], []]
         self.emitted = 0
         self.flag_steps = 0  # steps whose flags went to the role tracker
@@ -260,15 +273,20 @@ class Engine:
         # which no output up to t_b reads
         x = np.pad(x, ((0, 0), (0, max(t_b * w - f_lo, x.shape[1] + (-x.shape[1]) % w)
                                    - x.shape[1]), (0, 0)))
-        if self.fixed_style is None:
-            style = self.m.run(self.m.manifest.transformer["graphs"]["style"],
-                               {"mel": np.ascontiguousarray(x[:, :, self.m.mel_columns])})[0]
-        else:
-            style = self.fixed_style
+        own = None
+        if self.fixed_style is None or self.sampler.branches == 2:
+            own = self.m.run(self.m.manifest.transformer["graphs"]["style"],
+                             {"mel": np.ascontiguousarray(x[:, :, self.m.mel_columns])})[0]
+        styles = [own] if self.fixed_style is None else [self.fixed_style]
+        if self.sampler.branches == 2:
+            styles.append(own)  # the guidance's reference: the conversation's own style
         a, b = self.ids
-        cond = self.m.run(self.m.manifest.transformer["graphs"]["audio"], {
+        conds = [self.m.run(self.m.manifest.transformer["graphs"]["audio"], {
             "features": np.ascontiguousarray(x[:, :, self.m.cond_columns]), "style": style,
             "speaker_id": np.array([a, b], np.int64), "listener_id": np.array([b, a], np.int64)})[0]
+            for style in styles]
+        # per step: (2 role assignments, d), or (2, 2 branches, d) with guidance
+        cond = conds[0] if len(conds) == 1 else np.stack(conds, axis=2)
         s0 = f_lo // w
         for t in range(t_a, t_b):
             self.cond[t] = cond[:, t - s0]

@@ -22,8 +22,9 @@ from dyadbot.motion import DyadMotion
 
 def style_vector(model: GeneratorModel, audio: str | os.PathLike) -> np.ndarray:
     """The clip-level style of a recording (its channel mix): the mean of the style
-    encoder's sliding-window vectors. Passed as `GenerationSettings.style`, it replaces the
-    conversation's own style while its audio still drives the content (emotion editing)."""
+    encoder's sliding-window vectors. Passed as `GenerationSettings.style`, it moves the motion
+    towards that style while the conversation's audio still drives the content and timing
+    (emotion editing; `GenerationSettings.style_guidance` says how far)."""
     read_checked(Path(audio))  # the same checks as a conversation file
     y, sr = load_audio(audio, sr=None)
     x = model.stats.apply(extract_features(y, sr, None, model.feature_config))
@@ -56,7 +57,8 @@ def motion_of(windows: list[MotionWindow], engine: Engine, conv: Conversation,
     feats = np.concatenate([w.features for w in windows], axis=1)
     speaking = np.concatenate([w.speaking for w in windows], axis=1)
     s = settings.sampling
-    extra = ", style from another clip" if settings.style is not None else ""
+    extra = (f", style from another clip, guidance {settings.style_guidance:g}"
+             if settings.style is not None else "")
     source = (f"dyadbot generate {conv.source} ({conv.kind}; model {model.description}; "
               f"seed {s.seed}, temperature {s.temperature:g}, top-k {s.top_k}{extra})")
     return to_motion(feats, speaking, engine.spans, conv.names, model.fps, source)

@@ -1,0 +1,106 @@
+"""Emotion editing with style guidance: codes drawn from own + g · (styled − own) logits
+(docs/generator.md, "Emotion editing")."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+from dyadbot.cli.main import main
+from dyadbot.generator import (
+    Engine,
+    GenerationSettings,
+    SamplingSettings,
+    Streamer,
+    generate,
+    load_conversation,
+    load_model,
+    style_vector,
+)
+from dyadbot.generator.features import normalise, person_features, speaking_flags
+from dyadbot.training.toy import SR, toy_motion
+
+
+@pytest.fixture(scope="module")
+def model(tiny_model):
+    return load_model(tiny_model / "model")
+
+
+@pytest.fixture(scope="module")
+def wavs(tmp_path_factory):
+    """A 10 s toy conversation, and another recording whose style the edit takes."""
+    folder = tmp_path_factory.mktemp("guidance")
+    _, conv = toy_motion(10.0, seed=11)
+    _, other = toy_motion(5.0, seed=21)
+    sf.write(folder / "conv.wav", conv.T, SR)
+    sf.write(folder / "other.wav", (other[0] * 3).T, SR)
+    return folder / "conv.wav", folder / "other.wav"
+
+
+def _settings(seed=2, **kw) -> GenerationSettings:
+    return GenerationSettings(SamplingSettings(1.0, 0, seed), **kw)
+
+
+def test_guidance_zero_is_no_edit_and_other_guidances_edit(model, wavs):
+    conv_wav, other_wav = wavs
+    conv = load_conversation(conv_wav)
+    style = style_vector(model, other_wav)
+    plain = generate(model, conv, _settings())
+    none = generate(model, conv, _settings(style=style, style_guidance=0.0))
+    # own + 0 · (styled − own): the own branch is the plain path, draw for draw
+    for a in ("poses", "expressions", "speaking"):
+        np.testing.assert_array_equal(getattr(none, a), getattr(plain, a))
+    alone = generate(model, conv, _settings(style=style, style_guidance=1.0))
+    pushed = generate(model, conv, _settings(style=style, style_guidance=3.0))
+    for edited in (alone, pushed):
+        assert np.array_equal(edited.speaking, plain.speaking)  # timing stays the conversation's
+        assert np.abs(edited.poses - plain.poses).max() > 1e-4
+    assert np.abs(pushed.poses - alone.poses).max() > 1e-4
+
+
+def test_guidance_is_ignored_without_a_style(model, wavs):
+    conv = load_conversation(wavs[0])
+    a = generate(model, conv, _settings(style_guidance=5.0))
+    b = generate(model, conv, _settings(style_guidance=1.0))
+    np.testing.assert_array_equal(a.poses, b.poses)
+
+
+def test_guided_steps_pushed_in_any_chunks_equal_offline(model, wavs):
+    """The engine fed its features a few frames at a time gives the offline motion: both
+    branches see the same conditioning whatever the chunking (role swaps and cache resets
+    included: 10 s is several cache blocks)."""
+    conv = load_conversation(wavs[0])
+    feats = person_features(conv, model)
+    flags, x = speaking_flags(conv, feats), normalise(model, feats)
+    st = _settings(seed=4, style=style_vector(model, wavs[1]), style_guidance=3.0)
+    e = Engine(model, st)
+    whole = np.concatenate([w.features for w in e.push(x, flags) + e.finish()], axis=1)
+    e, out, rng, i = Engine(model, st), [], np.random.default_rng(3), 0
+    while i < x.shape[1]:
+        j = min(x.shape[1], i + int(rng.integers(1, 19)))
+        out += e.push(x[:, i:j], flags[:, i:j])
+        i = j
+    got = np.concatenate([w.features for w in out + e.finish()], axis=1)
+    assert got.shape == whole.shape and np.abs(got - whole).max() < 1e-5
+
+
+def test_guidance_out_of_range_is_refused(model):
+    with pytest.raises(ValueError, match="outside 0–10"):
+        Streamer(model, _settings(style=np.zeros(model.chain.style_dim, np.float32),
+                                  style_guidance=11.0))
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--style-guidance", "2"], "--style-guidance needs --style-from WAV"),
+    (["--style-from", "OTHER", "--style-guidance", "-1"], "--style-guidance must be within 0–10"),
+])
+def test_cli_refuses_a_bad_style_guidance(capsys, tmp_path, tiny_model, wavs, extra, message):
+    out = tmp_path / "m.npz"
+    argv = ["generate", str(wavs[0]), "-o", str(out), "--model", str(tiny_model / "model"),
+            *[str(wavs[1]) if a == "OTHER" else a for a in extra]]
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not out.exists()
