@@ -8,16 +8,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import soundfile as sf
+from engine_helpers import whole_and_chunked
 from live_helpers import SR, conversation
 
 from dyadbot.generator import (
-    Engine,
     GenerationSettings,
     SamplingSettings,
-    load_conversation,
     load_model,
 )
-from dyadbot.generator.features import normalise, person_features, speaking_flags
 from dyadbot.live.generator import LiveGenerator
 
 
@@ -54,18 +52,7 @@ def test_streamed_equals_offline(models, tmp_path):
     _, early = models
     assert early.chain.lookahead_frames == -2
     sf.write(tmp_path / "two.wav", conversation(4.0, [(0, 0.2, 1.8), (1, 2.1, 3.8)]).T, SR)
-    conv = load_conversation(tmp_path / "two.wav")
-    feats = person_features(conv, early)
-    flags, x = speaking_flags(conv, feats), normalise(early, feats)
-    st = GenerationSettings(SamplingSettings(seed=2))
-    e = Engine(early, st)
-    whole = np.concatenate([w.features for w in e.push(x, flags) + e.finish()], axis=1)
-    e, out, rng, i = Engine(early, st), [], np.random.default_rng(3), 0
-    while i < x.shape[1]:
-        j = min(x.shape[1], i + int(rng.integers(1, 19)))
-        out += e.push(x[:, i:j], flags[:, i:j])
-        i = j
-    got = np.concatenate([w.features for w in out + e.finish()], axis=1)
+    whole, got = whole_and_chunked(early, tmp_path / "two.wav", GenerationSettings(SamplingSettings(seed=2)))
     assert got.shape == whole.shape and np.abs(got - whole).max() < 1e-5
 
 

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import soundfile as sf
+from engine_helpers import whole_and_chunked
 
 from dyadbot.cli.main import main
 from dyadbot.generator import (
-    Engine,
     GenerationSettings,
     SamplingSettings,
     Streamer,
@@ -18,7 +18,6 @@ from dyadbot.generator import (
     load_model,
     style_vector,
 )
-from dyadbot.generator.features import normalise, person_features, speaking_flags
 from dyadbot.training.toy import SR, toy_motion
 
 
@@ -70,18 +69,8 @@ def test_guided_steps_pushed_in_any_chunks_equal_offline(model, wavs):
     """The engine fed its features a few frames at a time gives the offline motion: both
     branches see the same conditioning whatever the chunking (role swaps and cache resets
     included: 10 s is several cache blocks)."""
-    conv = load_conversation(wavs[0])
-    feats = person_features(conv, model)
-    flags, x = speaking_flags(conv, feats), normalise(model, feats)
     st = _settings(seed=4, style=style_vector(model, wavs[1]), style_guidance=3.0)
-    e = Engine(model, st)
-    whole = np.concatenate([w.features for w in e.push(x, flags) + e.finish()], axis=1)
-    e, out, rng, i = Engine(model, st), [], np.random.default_rng(3), 0
-    while i < x.shape[1]:
-        j = min(x.shape[1], i + int(rng.integers(1, 19)))
-        out += e.push(x[:, i:j], flags[:, i:j])
-        i = j
-    got = np.concatenate([w.features for w in out + e.finish()], axis=1)
+    whole, got = whole_and_chunked(model, wavs[0], st)
     assert got.shape == whole.shape and np.abs(got - whole).max() < 1e-5
 
 
