@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -169,19 +168,18 @@ def test_streaming_engine_equals_offline_and_streamer_latency_is_bounded(model, 
     got = np.concatenate([w.features for w in out + engine.finish()], axis=1)
     assert got.shape == ref.shape and np.abs(got - ref).max() < 1e-5
 
-    # from audio chunks: every frame comes back within latency_s, each push is quick
+    # from audio chunks: every frame comes back within latency_s (push times are measured
+    # by bench/generate_speed.py, not asserted here)
     audio = np.stack(conv.signals)
     s = Streamer(model, settings(seed=5, temperature=0.0))
-    hop, emitted, times = SR * 4 // 30, 0, []
+    hop, emitted = SR * 4 // 30, 0
     for k in range(0, audio.shape[1], hop):
-        t0 = time.perf_counter()
         emitted += sum(w.n_frames for w in s.push(audio[:, k:k + hop]))
-        times.append(time.perf_counter() - t0)
         heard = min(audio.shape[1], k + hop) / SR
         assert emitted >= int((heard - s.latency_s) * 30), (heard, emitted)
     emitted += sum(w.n_frames for w in s.finish())
     assert emitted == conv.n_frames
-    assert s.latency_s < 3.0 and float(np.percentile(times[5:], 99)) < 0.5
+    assert s.latency_s < 3.0
 
 
 def test_streamer_from_audio_matches_offline_where_its_features_match(model, conversation_wav):
