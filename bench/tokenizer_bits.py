@@ -29,7 +29,7 @@ def _model(dim: int, window: int, latent: int, fsq: int, rvq: int):
     import torch
     from torch import nn
 
-    from dyadbot.training.quantizer import EMAQuantizer
+    from dyadbot.training.quantizer import EMAQuantizer, FSQuantizer
 
     class WindowCode(nn.Module):
         def __init__(self):
@@ -37,12 +37,12 @@ def _model(dim: int, window: int, latent: int, fsq: int, rvq: int):
             self.enc = nn.Conv1d(dim, latent, window, stride=window)
             self.dec = nn.ConvTranspose1d(latent, dim, window, stride=window)
             self.levels = nn.ModuleList(EMAQuantizer(512, latent) for _ in range(rvq))
+            self.fsq = FSQuantizer(latent, fsq) if fsq else None
 
         def forward(self, x, upto=None):  # (B, D, T) normalised → (B, D, T), commitment
             z = self.enc(x)
-            if fsq:
-                t = torch.tanh(z) * (fsq - 1) / 2
-                return self.dec((t + (torch.round(t) - t).detach()) / ((fsq - 1) / 2)), 0.0
+            if self.fsq is not None:
+                return self.dec(self.fsq(z).quantized), 0.0
             rest, total, commit = z, torch.zeros_like(z), 0.0
             for q in self.levels[:upto]:
                 out = q(rest)

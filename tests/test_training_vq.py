@@ -177,3 +177,62 @@ def test_transformer_training_and_export_refuse_a_residual_tokenizer(trained_res
     with pytest.raises(InputError, match="the exported model reads one code a step"):
         export_vqvae(ck.load(run_dir), tmp_path)
     assert not any(tmp_path.iterdir())
+
+
+def test_fsq_rounds_each_dimension_to_its_levels_with_a_straight_through_gradient():
+    from dyadbot.training.quantizer import FSQuantizer
+
+    q = FSQuantizer(4, 5)
+    z = torch.tensor([[[-9.0, -0.6, 0.0, 0.3, 9.0]] * 4], requires_grad=True)  # (1, 4, 5)
+    out = q(z)
+    assert out.indices.shape == (1, 5, 4)
+    assert out.indices[0, :, 0].tolist() == [0, 1, 2, 3, 4]  # tanh·2 rounded, shifted to 0..4
+    assert torch.allclose(out.quantized, q.lookup(out.indices))  # the values the codes name
+    assert set(out.quantized.detach().unique().tolist()) <= {-1.0, -0.5, 0.0, 0.5, 1.0}
+    out.quantized.sum().backward()
+    assert (z.grad[0, 0, 1:4] > 0).all()  # straight through the rounding (tanh's slope)
+    assert torch.equal(q.nearest(z.detach()[0].T), out.indices[0])
+    with pytest.raises(ValueError, match="odd and >= 3"):
+        FSQuantizer(4, 4)
+
+
+@pytest.fixture(scope="module")
+def trained_fsq(tmp_path_factory):
+    cfg = load_config("tiny", ["vq.optim.steps=300", "val_every=300", "ckpt_every=300",
+                               "vq.quantizer=fsq", "vq.fsq_levels=5"])
+    clips = toy_clips(5, 8.0, seed=10, audio=False)
+    run_dir = tmp_path_factory.mktemp("fsq") / "speaker_body"
+    return run(cfg, clips, "speaker_body", run_dir, LoopSettings.of(cfg, progress=False)), run_dir
+
+
+def test_fsq_tokenizer_trains_round_trips_and_is_refused_by_the_chain(trained_fsq, tmp_path):
+    """A scalar-quantised tokenizer learns (beats the mean pose on held-out motion), its codes
+    are code_dim level indices a step that decode to the forward pass, and the transformer
+    and export, which read one code a step, refuse it in one line (decision 23)."""
+    from dyadbot.errors import InputError
+    from dyadbot.modelformat.parts import TOKEN_ORDER
+    from dyadbot.training import checkpoint as ck
+    from dyadbot.training.export import export_vqvae
+    from dyadbot.training.train_transformer import load_vqs
+
+    result, run_dir = trained_fsq
+    assert result.val["val_rec_l1"] < 0.85 * result.val["val_mean_pose_l1"], result.val
+    assert 1 < result.val["val_perplexity"] <= 5
+    vq, _ = load_vqvae(run_dir)
+    x = torch.randn(2, 32, vq.dim) * vq.std + vq.mean
+    codes = vq.encode(x)
+    assert codes.shape == (2, 8, vq.cfg.code_dim) and int(codes.min()) >= 0 and int(codes.max()) < 5
+    with torch.no_grad():
+        assert torch.allclose(vq.decode(codes), vq(x).recon, atol=1e-5)
+    with pytest.raises(InputError, match=r"scalar-quantised tokenizer .*the chain transformer"):
+        load_vqs(dict.fromkeys(TOKEN_ORDER, run_dir))
+    with pytest.raises(InputError, match="the exported model reads one code a step"):
+        export_vqvae(ck.load(run_dir), tmp_path)
+    assert not any(tmp_path.iterdir())
+
+
+def test_fsq_with_residual_levels_is_a_config_error():
+    from dyadbot.errors import InputError
+
+    with pytest.raises(InputError, match="vq.levels > 1 .* needs vq.quantizer = 'ema'"):
+        load_config("tiny", ["vq.quantizer=fsq", "vq.levels=2"])

@@ -71,6 +71,11 @@ class VQConfig:
     # residual codebooks a step (decision 23): level k quantises what levels 0..k-1 left of
     # the encoder's output; 1 is the plain one-code-a-step tokenizer every shipped model uses
     levels: int = 1
+    # "ema": a codebook of `codebook_size` codes a step (every shipped model); "fsq": finite
+    # scalar quantisation, each of the `code_dim` latent dimensions rounded to one of
+    # `fsq_levels` values, code_dim · log2(fsq_levels) bits a step (decision 23's candidate)
+    quantizer: str = "ema"
+    fsq_levels: int = 7
     seq_len: int = 64  # frames per training window
     hop: int = 8  # frames between training windows
     optim: OptimConfig = field(default_factory=lambda: OptimConfig(steps=2000, lr=1e-3))
@@ -88,6 +93,12 @@ class VQConfig:
         _require(self.beta >= 0 and self.vel_weight >= 0, "vq.beta and vq.vel_weight must be >= 0")
         _require(self.head_weight > 0, f"vq.head_weight must be > 0, got {self.head_weight}")
         _require(1 <= self.levels <= 16, f"vq.levels must be in 1..16, got {self.levels}")
+        _require(self.quantizer in ("ema", "fsq"),
+                 f"vq.quantizer must be 'ema' or 'fsq', got {self.quantizer!r}")
+        _require(self.fsq_levels >= 3 and self.fsq_levels % 2 == 1,
+                 f"vq.fsq_levels must be an odd number >= 3, got {self.fsq_levels}")
+        _require(self.quantizer == "ema" or self.levels == 1,
+                 "vq.levels > 1 (residual codebooks) needs vq.quantizer = 'ema'")
         self.optim.check("vq.optim")
 
 

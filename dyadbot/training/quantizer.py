@@ -1,4 +1,7 @@
-"""EMA vector quantiser with dead-code reset and codebook-usage statistics.
+"""Quantisers of a VQ-VAE's latent: the EMA vector quantiser (one code a step) and finite
+scalar quantisation (`FSQuantizer`, one small number per latent dimension a step).
+
+EMA vector quantiser, with dead-code reset and codebook-usage statistics.
 
 Codes are the nearest codebook rows (L2). The codebook is not learned by gradient: it is the
 exponential moving average (decay ~0.99) of the encoder outputs assigned to each code, with
@@ -127,3 +130,37 @@ def _broadcast(t: torch.Tensor) -> torch.Tensor:
         t = t.contiguous()
         dist.broadcast(t, src=0)
     return t
+
+
+class FSQuantizer(nn.Module):
+    """Finite scalar quantisation (Mentzer et al., 2023): each latent dimension is squashed
+    by tanh to (−1, 1) and rounded to one of `levels` evenly spaced values (odd, so 0 is
+    one), with the straight-through gradient. No codebook to learn, none to die: a step's
+    code is `dim` level indices in [0, levels). The same interface as EMAQuantizer, except
+    that indices carry a last axis of `dim`."""
+
+    def __init__(self, dim: int, levels: int):
+        super().__init__()
+        if levels < 3 or levels % 2 == 0:
+            raise ValueError(f"FSQ levels must be odd and >= 3, got {levels}")
+        self.code_dim, self.levels, self.half = dim, levels, (levels - 1) / 2
+
+    def nearest(self, flat: torch.Tensor) -> torch.Tensor:
+        """(M, C) latents → (M, C) int64 level indices."""
+        return (torch.round(torch.tanh(flat) * self.half) + self.half).long()
+
+    def lookup(self, indices: torch.Tensor) -> torch.Tensor:
+        """(B, N, C) level indices → (B, C, N) quantised latents in [−1, 1]."""
+        return ((indices.to(torch.float32) - self.half) / self.half).permute(0, 2, 1)
+
+    def forward(self, z: torch.Tensor) -> QuantOut:
+        b, c, n = z.shape
+        t = torch.tanh(z.float()) * self.half
+        hard = torch.round(t)
+        q = (t + (hard - t).detach()) / self.half  # straight through the rounding
+        idx = (hard + self.half).long().permute(0, 2, 1)  # (B, N, C)
+        counts = F.one_hot(idx.reshape(-1, c), self.levels).sum(0).to(torch.float32)  # (C, L)
+        p = counts / counts.sum(1, keepdim=True).clamp_min(1)
+        perplexity = torch.exp(-(p * torch.log(p.clamp_min(1e-10))).sum(1)).mean()
+        return QuantOut(q.to(z.dtype), idx, z.new_zeros(()), perplexity.detach(),
+                        (counts > 0).float().mean(), 0)

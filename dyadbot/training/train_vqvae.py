@@ -91,15 +91,19 @@ def evaluate_vq(model: MotionVQVAE, x: torch.Tensor) -> dict[str, float]:
     rn = (recon - model.mean) / model.std
     rec = float((rn - xn).abs().mean())
     base = float(xn.abs().mean())  # the training mean pose is 0 in normalised units
-    idx = model.encode(x).reshape(-1)
-    counts = torch.bincount(idx, minlength=model.cfg.codebook_size).double()
-    p = counts / counts.sum()
-    perplexity = float(torch.exp(-(p * torch.log(p.clamp_min(1e-12))).sum()))
+    if model.scalar:  # per latent dimension, over its levels; then the mean over dimensions
+        idx = model.encode(x).reshape(-1, model.cfg.code_dim)
+        counts = torch.nn.functional.one_hot(idx, model.cfg.fsq_levels).sum(0).double()
+    else:
+        idx = model.encode(x).reshape(1, -1)
+        counts = torch.bincount(idx[0], minlength=model.cfg.codebook_size).double()[None]
+    p = counts / counts.sum(1, keepdim=True)
+    perplexity = float(torch.exp(-(p * torch.log(p.clamp_min(1e-12))).sum(1)).mean())
     out = {"val_rec_l1": rec, "val_mean_pose_l1": base, "val_ratio": rec / max(base, 1e-12),
            "val_rec_l1_raw": float((recon - x).abs().mean()), "val_perplexity": perplexity,
            "val_used": float((counts > 0).double().mean())}
     levels = model.encode_levels(x)
-    for k in range(1, levels.shape[-1]):  # a residual tokenizer decoded from its first k levels
+    for k in range(1, 1 if model.scalar else levels.shape[-1]):  # a residual tokenizer, first k levels
         rk = (model.decode(levels[..., :k]) - model.mean) / model.std
         out[f"val_ratio_l{k}"] = float((rk - xn).abs().mean()) / max(base, 1e-12)
     return out
@@ -125,6 +129,11 @@ def one_code_a_step(vq: MotionVQVAE, path: str | Path, use: str) -> MotionVQVAE:
         raise InputError(f"{path}: is a residual tokenizer (vq.levels = {vq.cfg.levels}); "
                          f"{use} reads one code a step, so train it with vq.levels = 1 "
                          "(residual levels are for measuring capacity, decision 23)")
+    if vq.scalar:
+        raise InputError(f"{path}: is a scalar-quantised tokenizer (vq.quantizer = 'fsq'); "
+                         f"{use} reads one code a step, so train it with vq.quantizer = 'ema' "
+                         "(FSQ tokenizers are for measuring capacity until the model format "
+                         "carries them, decision 23)")
     return vq
 
 

@@ -3,7 +3,8 @@
 One instance per stream (speaker body, speaker hands, listener face, listener body, listener
 hands). With `vq.levels` > 1 the quantiser is residual: level 0 is the plain codebook, and
 each further level quantises what the levels before it left of the encoder's output, so a
-step carries `levels` codes and the decoder reads their sum (decision 23). Input and output are a part's raw 6D(+expression) features (B, T, D); the model
+step carries `levels` codes and the decoder reads their sum (decision 23). With
+`vq.quantizer = "fsq"` a step's code is instead `code_dim` level indices (FSQuantizer). Input and output are a part's raw 6D(+expression) features (B, T, D); the model
 normalises with the training statistics it holds as buffers, so exported graphs take and
 give raw features. Loss: L1 reconstruction + `vel_weight` × L1 of frame differences +
 β × commitment, all in normalised units; the reconstruction and velocity terms weigh each
@@ -20,7 +21,7 @@ import torch.nn.functional as F
 from torch import nn
 
 from dyadbot.training.config import VQConfig
-from dyadbot.training.quantizer import EMAQuantizer
+from dyadbot.training.quantizer import EMAQuantizer, FSQuantizer
 
 
 class ResBlock(nn.Module):
@@ -78,7 +79,7 @@ class VQOutput:
     loss: torch.Tensor
     metrics: dict[str, float]
     indices: torch.Tensor  # (B, T / window) level 0's codes; all levels: `level_indices`
-    level_indices: torch.Tensor  # (B, T / window, levels)
+    level_indices: torch.Tensor  # (B, T / window, levels); FSQ: (B, T / window, code_dim)
 
 
 class MotionVQVAE(nn.Module):
@@ -95,13 +96,19 @@ class MotionVQVAE(nn.Module):
         self.register_buffer("std", torch.as_tensor(np.ones(dim) if std is None else std,
                                                     dtype=torch.float32).clone())
         self.encoder = MotionEncoder(dim, cfg)
-        self.quantizer = EMAQuantizer(cfg.codebook_size, cfg.code_dim, cfg.decay, cfg.dead_after)
+        self.quantizer = (FSQuantizer(cfg.code_dim, cfg.fsq_levels) if cfg.quantizer == "fsq"
+                          else EMAQuantizer(cfg.codebook_size, cfg.code_dim, cfg.decay, cfg.dead_after))
         self.decoder = MotionDecoder(dim, cfg)
         # levels 1.. of a residual quantiser (none for one code a step, so its state and
         # random draws are those of the plain tokenizer)
         self.residual = nn.ModuleList(
             EMAQuantizer(cfg.codebook_size, cfg.code_dim, cfg.decay, cfg.dead_after)
             for _ in range(cfg.levels - 1))
+
+    @property
+    def scalar(self) -> bool:
+        """Whether a step's code is a vector of FSQ level indices rather than one code."""
+        return isinstance(self.quantizer, FSQuantizer)
 
     @property
     def quantizers(self) -> list[EMAQuantizer]:
@@ -114,13 +121,17 @@ class MotionVQVAE(nn.Module):
 
     def encode(self, x: torch.Tensor) -> torch.Tensor:
         """(B, T, D) raw features → (B, T / window) level-0 code indices (T a multiple of
-        window)."""
-        return self.encode_levels(x)[..., 0]
+        window); FSQ: (B, T / window, code_dim) level indices."""
+        codes = self.encode_levels(x)
+        return codes if self.scalar else codes[..., 0]
 
     def encode_levels(self, x: torch.Tensor) -> torch.Tensor:
-        """(B, T, D) raw features → (B, T / window, levels) code indices, level 0 first."""
+        """(B, T, D) raw features → (B, T / window, levels) code indices, level 0 first
+        (FSQ: (B, T / window, code_dim) level indices)."""
         z = self.latents(x)
         b, n, c = z.shape
+        if self.scalar:
+            return self.quantizer.nearest(z.reshape(-1, c)).reshape(b, n, c)
         rest, codes = z.reshape(-1, c), []
         for q in self.quantizers:
             idx = q.nearest(rest)
@@ -130,7 +141,10 @@ class MotionVQVAE(nn.Module):
 
     def decode(self, indices: torch.Tensor) -> torch.Tensor:
         """(B, N) level-0 codes, or (B, N, L) codes of the first L levels → (B, N × window, D)
-        raw features."""
+        raw features; FSQ: (B, N, code_dim) level indices."""
+        if self.scalar:
+            y = self.decoder(self.quantizer.lookup(indices)).transpose(1, 2)
+            return y * self.std + self.mean
         if indices.dim() == 2:
             indices = indices[..., None]
         if indices.shape[-1] > len(self.quantizers):
@@ -162,5 +176,5 @@ class MotionVQVAE(nn.Module):
                    "resets": float(sum(q.resets for q in outs))}
         for k, q in enumerate(outs[1:], start=1):
             metrics[f"perplexity_l{k}"] = float(q.perplexity)
-        return VQOutput(yn * self.std + self.mean, loss, metrics, first.indices,
-                        torch.stack([q.indices for q in outs], dim=-1))
+        level_indices = first.indices if self.scalar else torch.stack([q.indices for q in outs], -1)
+        return VQOutput(yn * self.std + self.mean, loss, metrics, first.indices, level_indices)
