@@ -1,7 +1,7 @@
 """How many bits a step a tokenizer needs: quantised window codes of a stream, measured.
 
     python bench/tokenizer_bits.py --data CORPUS [--stream speaker_body] [--steps 3000]
-                                   [--fsq 32x7,64x5,64x7] [--rvq 8] [--plain]
+                                   [--fsq 32x7,64x5,64x7] [--rvq 8] [--plain] [--overlap]
 
 Each variant is a window-linear autoencoder (one linear map of a code window's `vq.window`
 frames to a latent and one back, the shape of a PCA code) trained with the VQ-VAE trainer's
@@ -12,6 +12,11 @@ tokenizer: L1 / mean-pose L1 (issue 10's target <= 0.25). The latent is quantise
 - `--rvq N`: a residual EMA quantiser of N 512-code levels (9 bits each; the score is given
   for the first 1..N levels);
 - `--plain`: not at all (what the autoencoder itself allows).
+With `--overlap` the decoder spans two windows (a transposed conv of kernel 2·window, stride
+window), so each frame is decoded from its own step's code and a neighbour's and step
+boundaries need not jump; without it each window is decoded alone. Beside each score:
+"boundary", the velocity error across step boundaries over the velocity error within steps
+(1 = boundaries no worse; a decoder that jumps at them gives more).
 Needs the `train` extra (torch). The figures are in docs/decisions.md, decision 23.
 """
 
@@ -25,7 +30,7 @@ from pathlib import Path
 from tokenizer_capacity import _windows  # the validation windows, as that bench cuts them
 
 
-def _model(dim: int, window: int, latent: int, fsq: int, rvq: int):
+def _model(dim: int, window: int, latent: int, fsq: int, rvq: int, overlap: bool = False):
     import torch
     from torch import nn
 
@@ -35,7 +40,8 @@ def _model(dim: int, window: int, latent: int, fsq: int, rvq: int):
         def __init__(self):
             super().__init__()
             self.enc = nn.Conv1d(dim, latent, window, stride=window)
-            self.dec = nn.ConvTranspose1d(latent, dim, window, stride=window)
+            self.dec = (nn.ConvTranspose1d(latent, dim, 2 * window, stride=window, padding=window // 2)
+                        if overlap else nn.ConvTranspose1d(latent, dim, window, stride=window))
             self.levels = nn.ModuleList(EMAQuantizer(512, latent) for _ in range(rvq))
             self.fsq = FSQuantizer(latent, fsq) if fsq else None
 
@@ -53,7 +59,8 @@ def _model(dim: int, window: int, latent: int, fsq: int, rvq: int):
     return WindowCode()
 
 
-def _train_and_score(name, model, train, val, weights, steps, seed, levels=None) -> str:
+def _train_and_score(name, model, train, val, weights, steps, seed, levels=None,
+                     window: int = 4) -> str:
     import torch
 
     opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
@@ -76,8 +83,12 @@ def _train_and_score(name, model, train, val, weights, steps, seed, levels=None)
         for k in levels or [None]:
             y = model(val.transpose(1, 2), upto=k)[0].transpose(1, 2)
             scores.append(float((y - val).abs().mean() / val.abs().mean()))
+        dv = ((y[:, 1:] - y[:, :-1]) - (val[:, 1:] - val[:, :-1])).abs().mean(dim=(0, 2))
+        across = (torch.arange(dv.numel()) + 1) % window == 0  # frame pairs across a boundary
+        boundary = float(dv[across].mean() / dv[~across].mean())
     took = time.perf_counter() - t0
-    return f"  {name:34s} " + " ".join(f"{s:.3f}" for s in scores) + f"   ({took:.0f} s)"
+    return (f"  {name:34s} " + " ".join(f"{s:.3f}" for s in scores)
+            + f"   boundary {boundary:.2f}   ({took:.0f} s)")
 
 
 def main() -> int:
@@ -88,6 +99,8 @@ def main() -> int:
     ap.add_argument("--fsq", default="32x7,64x5,64x7", help="DxL list ('' for none)")
     ap.add_argument("--rvq", type=int, default=0, help="levels of a residual quantiser (0: none)")
     ap.add_argument("--plain", action="store_true", help="also the unquantised autoencoder")
+    ap.add_argument("--overlap", action="store_true",
+                    help="decoders spanning two windows (smooth step boundaries)")
     ap.add_argument("--seed", type=int, default=0)
     args = ap.parse_args()
     import torch
@@ -112,7 +125,8 @@ def main() -> int:
         train, val = torch.from_numpy((tr - mu) / sd), torch.from_numpy((va - mu) / sd)
         w = torch.tensor(loss_weights(part, cfg.n_expr, v.head_weight), dtype=torch.float32)
         weights, dim = w / w.mean(), tr.shape[-1]
-        print(f"{args.data} {args.stream}: window-linear codes of {v.window} frames, {args.steps} "
+        kind = "overlapping decoder" if args.overlap else "each window decoded alone"
+        print(f"{args.data} {args.stream}: window-linear codes of {v.window} frames ({kind}), {args.steps} "
               f"steps; L1 / mean-pose L1 on {len(va)} validation windows")
         variants = []
         if args.plain:
@@ -125,9 +139,9 @@ def main() -> int:
                              64, 0, args.rvq, list(range(1, args.rvq + 1))))
         for name, latent, fsq, rvq, levels in variants:
             torch.manual_seed(args.seed)
-            model = _model(dim, v.window, latent, fsq, rvq)
-            print(_train_and_score(name, model, train, val, weights, args.steps, args.seed, levels),
-                  flush=True)
+            model = _model(dim, v.window, latent, fsq, rvq, args.overlap)
+            print(_train_and_score(name, model, train, val, weights, args.steps, args.seed, levels,
+                                   v.window), flush=True)
     finally:
         torch.set_num_threads(threads)
     return 0
