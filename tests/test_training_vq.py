@@ -236,3 +236,26 @@ def test_fsq_with_residual_levels_is_a_config_error():
 
     with pytest.raises(InputError, match="vq.levels > 1 .* needs vq.quantizer = 'ema'"):
         load_config("tiny", ["vq.quantizer=fsq", "vq.levels=2"])
+
+
+def test_window_tokenizer_steps_overlap_only_their_neighbours_and_the_chain_refuses_it(tmp_path):
+    """`vq.arch = "window"`: a step's code reaches its own frames and half a window into each
+    neighbour's, so steps blend at their boundaries; the chain refuses it for now."""
+    from dyadbot.errors import InputError
+    from dyadbot.training.train_vqvae import one_code_a_step
+    from dyadbot.training.vqvae import MotionVQVAE
+
+    cfg = load_config("tiny", ["vq.arch=window", "vq.quantizer=fsq", "vq.fsq_levels=5"]).vq
+    vq = MotionVQVAE(12, cfg).eval()
+    w = cfg.window
+    x = torch.randn(2, 8 * w, 12)
+    codes = vq.encode(x)
+    assert codes.shape == (2, 8, cfg.code_dim)
+    changed = codes.clone()
+    changed[:, 3] = (changed[:, 3] + 1) % 5
+    with torch.no_grad():
+        diff = (vq.decode(changed) - vq.decode(codes)).abs().amax(dim=(0, 2))
+    touched = torch.nonzero(diff > 1e-6).flatten().tolist()
+    assert touched == list(range(3 * w - w // 2, 4 * w + w // 2))
+    with pytest.raises(InputError, match=r"window-linear tokenizer \(vq.arch = 'window'\)"):
+        one_code_a_step(vq, tmp_path / "run", "the chain transformer")

@@ -76,6 +76,10 @@ class VQConfig:
     # `fsq_levels` values, code_dim · log2(fsq_levels) bits a step (decision 23's candidate)
     quantizer: str = "ema"
     fsq_levels: int = 7
+    # "conv": the 1-D conv encoder and decoder (every shipped model); "window": one linear
+    # map of each `window` frames to the latent, and a linear decoder spanning two windows,
+    # so neighbouring steps overlap and boundaries do not jump (decision 23)
+    arch: str = "conv"
     seq_len: int = 64  # frames per training window
     hop: int = 8  # frames between training windows
     optim: OptimConfig = field(default_factory=lambda: OptimConfig(steps=2000, lr=1e-3))
@@ -97,6 +101,7 @@ class VQConfig:
                  f"vq.quantizer must be 'ema' or 'fsq', got {self.quantizer!r}")
         _require(self.fsq_levels >= 3 and self.fsq_levels % 2 == 1,
                  f"vq.fsq_levels must be an odd number >= 3, got {self.fsq_levels}")
+        _require(self.arch in ("conv", "window"), f"vq.arch must be 'conv' or 'window', got {self.arch!r}")
         _require(self.quantizer == "ema" or self.levels == 1,
                  "vq.levels > 1 (residual codebooks) needs vq.quantizer = 'ema'")
         self.optim.check("vq.optim")

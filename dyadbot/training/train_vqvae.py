@@ -129,6 +129,11 @@ def one_code_a_step(vq: MotionVQVAE, path: str | Path, use: str) -> MotionVQVAE:
         raise InputError(f"{path}: is a residual tokenizer (vq.levels = {vq.cfg.levels}); "
                          f"{use} reads one code a step, so train it with vq.levels = 1 "
                          "(residual levels are for measuring capacity, decision 23)")
+    if vq.cfg.arch != "conv":
+        raise InputError(f"{path}: is a window-linear tokenizer (vq.arch = '{vq.cfg.arch}'); "
+                         f"{use} needs the conv tokenizer (vq.arch = 'conv') for now: the "
+                         "window tokenizer is for measuring capacity until the model format "
+                         "carries it (decision 23)")
     if vq.scalar:
         raise InputError(f"{path}: is a scalar-quantised tokenizer (vq.quantizer = 'fsq'); "
                          f"{use} reads one code a step, so train it with vq.quantizer = 'ema' "

@@ -4,7 +4,9 @@ One instance per stream (speaker body, speaker hands, listener face, listener bo
 hands). With `vq.levels` > 1 the quantiser is residual: level 0 is the plain codebook, and
 each further level quantises what the levels before it left of the encoder's output, so a
 step carries `levels` codes and the decoder reads their sum (decision 23). With
-`vq.quantizer = "fsq"` a step's code is instead `code_dim` level indices (FSQuantizer). Input and output are a part's raw 6D(+expression) features (B, T, D); the model
+`vq.quantizer = "fsq"` a step's code is instead `code_dim` level indices (FSQuantizer), and
+with `vq.arch = "window"` the encoder and decoder are linear maps of whole windows, the
+decoder's spanning two (decision 23's candidate tokenizer). Input and output are a part's raw 6D(+expression) features (B, T, D); the model
 normalises with the training statistics it holds as buffers, so exported graphs take and
 give raw features. Loss: L1 reconstruction + `vel_weight` × L1 of frame differences +
 β × commitment, all in normalised units; the reconstruction and velocity terms weigh each
@@ -73,6 +75,31 @@ class MotionDecoder(nn.Module):
         return self.net(z)
 
 
+class WindowEncoder(nn.Module):
+    """(B, D, T) → (B, code_dim, T / window): one linear map of each window's frames."""
+
+    def __init__(self, dim: int, cfg: VQConfig):
+        super().__init__()
+        self.net = nn.Conv1d(dim, cfg.code_dim, cfg.window, stride=cfg.window)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class WindowDecoder(nn.Module):
+    """(B, code_dim, N) → (B, D, N × window), linear; each frame is decoded from its own
+    step's code and the nearer neighbour's (kernel 2 · window), so steps blend at their
+    boundaries instead of jumping."""
+
+    def __init__(self, dim: int, cfg: VQConfig):
+        super().__init__()
+        w = cfg.window
+        self.net = nn.ConvTranspose1d(cfg.code_dim, dim, 2 * w, stride=w, padding=w // 2)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.net(z)
+
+
 @dataclass
 class VQOutput:
     recon: torch.Tensor  # (B, T, D) raw features
@@ -95,10 +122,11 @@ class MotionVQVAE(nn.Module):
                                                      dtype=torch.float32).clone())
         self.register_buffer("std", torch.as_tensor(np.ones(dim) if std is None else std,
                                                     dtype=torch.float32).clone())
-        self.encoder = MotionEncoder(dim, cfg)
+        window = cfg.arch == "window"
+        self.encoder = WindowEncoder(dim, cfg) if window else MotionEncoder(dim, cfg)
         self.quantizer = (FSQuantizer(cfg.code_dim, cfg.fsq_levels) if cfg.quantizer == "fsq"
                           else EMAQuantizer(cfg.codebook_size, cfg.code_dim, cfg.decay, cfg.dead_after))
-        self.decoder = MotionDecoder(dim, cfg)
+        self.decoder = WindowDecoder(dim, cfg) if window else MotionDecoder(dim, cfg)
         # levels 1.. of a residual quantiser (none for one code a step, so its state and
         # random draws are those of the plain tokenizer)
         self.residual = nn.ModuleList(
