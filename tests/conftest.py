@@ -27,6 +27,15 @@ def _isolated_config(tmp_path_factory, monkeypatch):
 
 
 @pytest.fixture(scope="session")
+def view_run_folder(tmp_path_factory) -> Path:
+    """A `dyadbot run` output folder (view_fixtures.make_run_folder), made once for the
+    viewer's tests (test_view, test_view_page), which only read it."""
+    from view_fixtures import make_run_folder
+
+    return make_run_folder(tmp_path_factory.mktemp("view") / "run")
+
+
+@pytest.fixture(scope="session")
 def tiny_model(tmp_path_factory):
     """VQ-VAEs, face regressor and transformer (tiny preset, a few steps) → exported folder."""
     torch = pytest.importorskip("torch")

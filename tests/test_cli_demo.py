@@ -27,8 +27,11 @@ def test_bundled_conversation_is_a_stereo_dialogue():
 
 
 def test_demo_generates_checks_and_renders_with_sound(tmp_path, capsys):
+    """The whole bundled conversation, generated, checked and rendered. The robots are
+    filmed by the side camera alone (`--view side`: one render a frame instead of three;
+    the default view's layout is checked in test_scene_views), which halves the render."""
     out = tmp_path / "demo"
-    code = main(["demo", "-o", str(out), "--size", "128x72", "--quiet"])
+    code = main(["demo", "-o", str(out), "--size", "128x72", "--view", "side", "--quiet"])
     text = capsys.readouterr().out
     assert code == 0, text
     for name in ("demo.mp4", "demo_joints.png", "demo_motion.npz", "demo_trajectory.npz",

@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from bad_inputs import write_trajectory
 from importer_fixtures import show_clip, write_beat2, write_pickle
-from view_fixtures import RUN_SECONDS, make_run_folder
+from view_fixtures import RUN_SECONDS
 
 from dyadbot.cli.main import main
 from dyadbot.motion import DyadMotion
@@ -34,8 +34,9 @@ needs_viser = pytest.mark.skipif(
 
 
 @pytest.fixture(scope="module")
-def run_folder(tmp_path_factory) -> Path:
-    return make_run_folder(tmp_path_factory.mktemp("view") / "run")
+def run_folder(view_run_folder) -> Path:
+    """The session's run folder (conftest), shared with the other viewer tests."""
+    return view_run_folder
 
 
 def _free_port() -> int:

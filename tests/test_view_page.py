@@ -18,7 +18,6 @@ import time
 import numpy as np
 import pytest
 from chromium import Chromium, find_chromium
-from view_fixtures import make_run_folder
 
 CHROMIUM = find_chromium()
 pytestmark = [
@@ -36,8 +35,9 @@ AUDIO = "document.getElementById('dyadbot-audio')"
 
 
 @pytest.fixture(scope="module")
-def run_folder(tmp_path_factory):
-    return make_run_folder(tmp_path_factory.mktemp("page") / "run")
+def run_folder(view_run_folder):
+    """The session's run folder (conftest), shared with the other viewer tests."""
+    return view_run_folder
 
 
 @pytest.fixture(scope="module")
