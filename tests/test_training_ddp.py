@@ -35,24 +35,9 @@ def test_torchrun_two_processes_on_cpu(tmp_path):
     assert not list(run_dir.glob("**/*.partial*"))
 
 
-@pytest.mark.slow
-def test_torchrun_trains_the_split_transformer(tmp_path):
-    """Two processes, two stages (the `split` ablation): every parameter gets a gradient."""
-    from dyadbot.cli.main import main
-
-    corpus = write_toy_corpus(tmp_path / "corpus", n=3, seconds=6.0, seed=41)
-    assert main(["train", "vqvae", "--stream", "all", "--config", "tiny", "--data", str(corpus),
-                 "-o", str(tmp_path / "vq"), "--steps", "2", "--no-progress"]) == 0
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--standalone",
-           "-m", "dyadbot.cli.main", "train", "transformer", "--config", "tiny",
-           "--set", "ablation=split", "--data", str(corpus), "--vq", str(tmp_path / "vq"),
-           "-o", str(tmp_path / "t"), "--steps", "4", "--device", "cpu", "--no-progress"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    c = ck.load(tmp_path / "t")
-    assert c.step == 4 and len(c.rng) == 2 and c.meta["config"]["ablation"] == "split"
-    assert proc.stdout.count("transformer: step 4") == 1
+# The split transformer under torchrun (two stages, every parameter in DDP's graph, both
+# ranks' RNG states, rank 0 alone reporting) is trained once, on a corpus of plain and
+# marked clips: test_training_masking.py::test_torchrun_trains_the_split_transformer_on_a_mixed_corpus
 
 
 def test_each_process_finds_its_gpu():

@@ -275,14 +275,30 @@ def test_tokens_of_a_mixed_corpus(mixed, beat2_clip):
     assert all(tc.complete for name in ("clip000", "clip001") for tc in by_clip[name])
 
 
-def _pipeline(data: Path, out: Path, steps: int) -> None:
-    """`dyadbot train vqvae --stream all`, `train face`, `train transformer`, `export`."""
-    common = ["--config", "tiny", "--data", str(data), "--no-progress", "--steps", str(steps),
-              "--set", "log_every=2", "--set", "transformer.block_size=40"]
-    assert main(["train", "vqvae", "--stream", "all", *common, "-o", str(out / "vq")]) == 0
+def _common(data: Path, steps: int) -> list[str]:
+    return ["--config", "tiny", "--data", str(data), "--no-progress", "--steps", str(steps),
+            "--set", "log_every=2", "--set", "transformer.block_size=40"]
+
+
+def _pipeline(data: Path, out: Path, steps: int, vq: Path | None = None) -> None:
+    """`dyadbot train vqvae --stream all` (unless `vq` holds its output already), `train
+    face`, `train transformer`, `export`."""
+    common = _common(data, steps)
+    if vq is None:
+        vq = out / "vq"
+        assert main(["train", "vqvae", "--stream", "all", *common, "-o", str(vq)]) == 0
     assert main(["train", "face", *common, "-o", str(out / "face")]) == 0
-    assert main(["train", "transformer", *common, "--vq", str(out / "vq"), "-o", str(out / "t")]) == 0
-    assert main(["export", str(out / "vq"), str(out / "face"), str(out / "t"), "-o", str(out / "model")]) == 0
+    assert main(["train", "transformer", *common, "--vq", str(vq), "-o", str(out / "t")]) == 0
+    assert main(["export", str(vq), str(out / "face"), str(out / "t"), "-o", str(out / "model")]) == 0
+
+
+@pytest.fixture(scope="module")
+def mixed_vq(tmp_path_factory, mixed) -> Path:
+    """`dyadbot train vqvae --stream all` on the mixed corpus (6 steps): made once for the
+    CLI pipeline test and the torchrun test, which only read it."""
+    vq = tmp_path_factory.mktemp("mixed_vq") / "vq"
+    assert main(["train", "vqvae", "--stream", "all", *_common(mixed, 6), "-o", str(vq)]) == 0
+    return vq
 
 
 def _signature(model_dir: Path) -> dict:
@@ -298,7 +314,7 @@ def _signature(model_dir: Path) -> dict:
 
 
 @pytest.mark.slow
-def test_a_mixed_corpus_trains_exports_and_generates_through_the_cli(mixed, tmp_path):
+def test_a_mixed_corpus_trains_exports_and_generates_through_the_cli(mixed, mixed_vq, tmp_path):
     """`dyadbot train vqvae|face|transformer` on a mixed corpus, then export and the runtime:
     the exported graphs have the same inputs and outputs as a model of plain clips."""
     import soundfile as sf
@@ -312,7 +328,7 @@ def test_a_mixed_corpus_trains_exports_and_generates_through_the_cli(mixed, tmp_
     )
     from dyadbot.training.toy import toy_motion
 
-    _pipeline(mixed, tmp_path / "mixed", 6)
+    _pipeline(mixed, tmp_path / "mixed", 6, vq=mixed_vq)
     run = tmp_path / "mixed" / "t"
     rows = read_curve(run / "train.csv")
     assert [r["step"] for r in rows] == [2, 4, 6]
@@ -322,7 +338,7 @@ def test_a_mixed_corpus_trains_exports_and_generates_through_the_cli(mixed, tmp_
     data = meta["data"]
     assert data["speaker_only_clips"] == 1 and data["clips_without_face"] == 1
     assert data["pairings_without_listener_body"] == 1 and data["pairings_without_listener_face"] == 3
-    assert ck.load(tmp_path / "mixed" / "vq" / "listener_face").meta["data"]["clips_without_face"] == 1
+    assert ck.load(mixed_vq / "listener_face").meta["data"]["clips_without_face"] == 1
 
     plain = tmp_path / "plain"
     for name in ("clip000", "clip001"):
@@ -389,25 +405,29 @@ def test_the_real_beat2_clip_converts_to_speaker_only_training_data(beat2_npz, t
 
 
 @pytest.mark.slow
-def test_torchrun_trains_the_split_transformer_on_a_mixed_corpus(mixed, tmp_path):
-    """Two processes (gloo) on the mixed corpus: masked batches keep every parameter in the
-    graph (the `split` listener stage may get an all-zero gradient), as DDP needs."""
+def test_torchrun_trains_the_split_transformer_on_a_mixed_corpus(mixed, mixed_vq, tmp_path):
+    """Two processes (gloo), two stages (the `split` ablation) on the mixed corpus: masked
+    batches keep every parameter in the graph (the `split` listener stage may get an
+    all-zero gradient), as DDP needs; both ranks' RNG states are saved and rank 0 alone
+    reports. This is also test_training_ddp's torchrun run of the split transformer (the
+    corpus holds plain two-person clips too), so that one torchrun serves both. The
+    VQ-VAEs are the CLI pipeline test's (`mixed_vq`)."""
     import os
     import subprocess
     import sys
 
-    assert main(["train", "vqvae", "--stream", "all", "--config", "tiny", "--data", str(mixed),
-                 "-o", str(tmp_path / "vq"), "--steps", "2", "--no-progress"]) == 0
     env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node", "2", "--standalone",
            "-m", "dyadbot.cli.main", "train", "transformer", "--config", "tiny",
            "--set", "ablation=split", "--set", "log_every=2", "--data", str(mixed),
-           "--vq", str(tmp_path / "vq"), "-o", str(tmp_path / "t"), "--steps", "4",
+           "--vq", str(mixed_vq), "-o", str(tmp_path / "t"), "--steps", "4",
            "--device", "cpu", "--no-progress"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
     c = ck.load(tmp_path / "t")
     assert c.step == 4 and len(c.rng) == 2 and c.meta["chain_config"]["absent_token"] is True
+    assert c.meta["config"]["ablation"] == "split"
+    assert proc.stdout.count("transformer: step 4") == 1
     assert all(math.isfinite(r["loss"]) for r in read_curve(tmp_path / "t" / "train.csv"))
 
 
