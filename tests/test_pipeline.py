@@ -70,26 +70,24 @@ def test_corpus_to_model_dir_through_the_cli(tmp_path, monkeypatch, capsys):
     assert "val_rec_l1" in train["metrics"]["vqvae:speaker_body"]
 
 
-def test_export_refuses_vq_runs_the_transformer_was_not_trained_on(tmp_path):
+def test_export_refuses_vq_runs_the_transformer_was_not_trained_on(tiny_model, tmp_path):
+    """The session's tiny model (conftest: VQ-VAEs and a transformer trained on their codes)
+    with its speaker_hands VQ-VAE swapped for one trained on the same clips with another
+    seed, or left out."""
     from dyadbot.errors import InputError
     from dyadbot.training.config import load_config
     from dyadbot.training.export import export_model_dir
     from dyadbot.training.loop import LoopSettings, train
     from dyadbot.training.toy import toy_clips
-    from dyadbot.training.train_transformer import transformer_task
     from dyadbot.training.train_vqvae import vqvae_task
 
-    clips = toy_clips(2, 6.0, seed=8, audio=True)
-    cfg = load_config("tiny", ["vq.optim.steps=2", "transformer.optim.steps=2"])
-    settings = LoopSettings.of(cfg, progress=False)
-    runs = {s: train(vqvae_task(cfg, clips, s), tmp_path / s, settings).run_dir for s in TOKEN_ORDER}
-    train(transformer_task(cfg, clips, runs), tmp_path / "t", settings)
+    runs = {s: tiny_model / s for s in TOKEN_ORDER}
     other = load_config("tiny", ["vq.optim.steps=2", "seed=1"])
-    train(vqvae_task(other, clips, "speaker_hands"), tmp_path / "other",
+    train(vqvae_task(other, toy_clips(3, 6.0, seed=5, audio=True), "speaker_hands"), tmp_path / "other",
           LoopSettings.of(other, progress=False))
     swapped = [*(runs[s] for s in TOKEN_ORDER if s != "speaker_hands"), tmp_path / "other"]
     with pytest.raises(InputError, match="trained on the codes of the speaker_hands"):
-        export_model_dir([*swapped, tmp_path / "t"], tmp_path / "model")
+        export_model_dir([*swapped, tiny_model / "transformer"], tmp_path / "model")
     with pytest.raises(InputError, match="needs the speaker_hands VQ-VAE"):
-        export_model_dir([*swapped[:-1], tmp_path / "t"], tmp_path / "model")
+        export_model_dir([*swapped[:-1], tiny_model / "transformer"], tmp_path / "model")
     assert not (tmp_path / "model").exists()
