@@ -70,11 +70,21 @@ def _equal_states(a, b) -> None:
         assert torch.equal(a[k], b[k]), k
 
 
+@pytest.fixture(scope="module")
+def straight(clips, tmp_path_factory):
+    """The uninterrupted run (its weights and its train.csv) that every stopped-and-resumed
+    run below must equal: one run for all of them."""
+    cfg = load_config("tiny", OPTIONS)
+    run_dir = tmp_path_factory.mktemp("straight")
+    result = train(vqvae_task(cfg, clips, "speaker_body"), run_dir, LoopSettings.of(cfg, progress=False))
+    return result.model.state_dict(), read_curve(run_dir / "train.csv")
+
+
 @pytest.mark.parametrize(("sig", "at"), [(signal.SIGTERM, 12), (signal.SIGUSR1, 10)])
-def test_signal_stops_after_the_step_and_resume_is_exact(sig, at, clips, tmp_path):
+def test_signal_stops_after_the_step_and_resume_is_exact(sig, at, clips, straight, tmp_path):
     cfg = load_config("tiny", OPTIONS)
     settings = LoopSettings.of(cfg, progress=False)
-    straight = train(vqvae_task(cfg, clips, "speaker_body"), tmp_path / "a", settings)
+    straight_state, a = straight
 
     before = _handlers()
     with pytest.raises(Preempted) as e:
@@ -86,8 +96,8 @@ def test_signal_stops_after_the_step_and_resume_is_exact(sig, at, clips, tmp_pat
     assert e.value.checkpoint == ck.latest(tmp_path / "b") and "--resume" in str(e.value)
 
     resumed = train(vqvae_task(cfg, clips, "speaker_body"), tmp_path / "b", settings, resume=True)
-    _equal_states(straight.model.state_dict(), resumed.model.state_dict())
-    a, b = (read_curve(tmp_path / d / "train.csv") for d in "ab")
+    _equal_states(straight_state, resumed.model.state_dict())
+    b = read_curve(tmp_path / "b" / "train.csv")
     assert [r["step"] for r in a] == [r["step"] for r in b]
     # the logging interval the stop cut (steps 11-15 for a stop at 12) averages the steps
     # after the resume only; every other row is the straight run's
