@@ -75,7 +75,7 @@ def test_guided_steps_pushed_in_any_chunks_equal_offline(model, wavs):
 
 
 def test_guidance_out_of_range_is_refused(model):
-    with pytest.raises(ValueError, match="outside 0–10"):
+    with pytest.raises(ValueError, match="style guidance must be within 0–10, got 11"):
         Streamer(model, _settings(style=np.zeros(model.chain.style_dim, np.float32),
                                   style_guidance=11.0))
 

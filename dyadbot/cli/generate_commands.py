@@ -40,7 +40,7 @@ def _model_dir(arg: str | None) -> Path:
 
 def _settings(args, model):
     from dyadbot.generator import GenerationSettings, SamplingSettings, style_vector
-    from dyadbot.generator.engine import MAX_GUIDANCE
+    from dyadbot.generator.engine import guidance_problem
 
     sampling = SamplingSettings(float(args.temperature), int(args.top_k), int(args.seed))
     style = style_vector(model, args.style_from) if args.style_from else None
@@ -51,8 +51,8 @@ def _settings(args, model):
     if guidance is not None:
         if not args.style_from:
             raise InputError("--style-guidance needs --style-from WAV (the style to push towards)")
-        if not 0 <= guidance <= MAX_GUIDANCE:
-            raise InputError(f"--style-guidance must be within 0–{MAX_GUIDANCE:g}, got {guidance:g}")
+        if problem := guidance_problem(guidance):
+            raise InputError(f"--style-guidance {problem}")
         settings = dataclasses.replace(settings, style_guidance=float(guidance))
     return settings
 

@@ -77,11 +77,10 @@ class EvalSettings:
             raise InputError(f"--seed must be >= 0, got {self.seed}")
         if self.edit_clips < 0:
             raise InputError(f"--edit-clips must be >= 0, got {self.edit_clips}")
-        from dyadbot.generator.engine import MAX_GUIDANCE
+        from dyadbot.generator.engine import guidance_problem
 
-        if self.style_guidance is not None and not 0 <= self.style_guidance <= MAX_GUIDANCE:
-            raise InputError(f"--style-guidance must be within 0–{MAX_GUIDANCE:g}, got "
-                             f"{self.style_guidance:g}")
+        if self.style_guidance is not None and (problem := guidance_problem(self.style_guidance)):
+            raise InputError(f"--style-guidance {problem}")
         if self.max_clips is not None and self.max_clips < 1:
             raise InputError(f"--max-clips must be >= 1, got {self.max_clips}")
         if self.temperature < 0:
@@ -190,10 +189,10 @@ class Generator:
         return h.hexdigest()[:20]
 
     def _guidance(self) -> float:
-        from dyadbot.generator import GenerationSettings
+        from dyadbot.generator.engine import DEFAULT_STYLE_GUIDANCE
 
         g = self.s.style_guidance
-        return GenerationSettings().style_guidance if g is None else g
+        return DEFAULT_STYLE_GUIDANCE if g is None else g
 
     def motion(self, entry: ModelEntry, clip: CorpusClip, seed: int,
                style: np.ndarray | None = None, style_tag: str = "") -> DyadMotion:
@@ -212,10 +211,8 @@ class Generator:
             if self.s.words and clip.words and any(clip.words):
                 words = [list(w) for w in clip.words] + [None] * (2 - len(clip.words))
                 conv = dataclasses.replace(conv, words=tuple(words))
-            settings = GenerationSettings(
-                SamplingSettings(self.s.temperature, self.s.top_k, seed), style=style)
-            if self.s.style_guidance is not None:
-                settings = dataclasses.replace(settings, style_guidance=self.s.style_guidance)
+            settings = GenerationSettings(SamplingSettings(self.s.temperature, self.s.top_k, seed),
+                                          style=style, style_guidance=self._guidance())
             t0 = time.perf_counter()
             motion = generate(entry.model, conv, settings)
             self.seconds += time.perf_counter() - t0

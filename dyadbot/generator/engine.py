@@ -47,6 +47,12 @@ DEFAULT_STYLE_GUIDANCE = 3.0  # the emotion edit's push: 3× the style's own eff
 MAX_GUIDANCE = 10.0  # style guidance above this leaves the motion the model knows
 
 
+def guidance_problem(g: float) -> str | None:
+    """Why `g` cannot be a style guidance (one line), or None; the one range check of the
+    engine, `generate --style-guidance` and `dyadbot evaluate`."""
+    return None if 0.0 <= g <= MAX_GUIDANCE else f"must be within 0–{MAX_GUIDANCE:g}, got {g:g}"
+
+
 @dataclass(frozen=True)
 class GenerationSettings:
     """How to generate; `None` sizes come from the model."""
@@ -151,8 +157,8 @@ class Engine:
         self.cond_next = 0
         self.step_next = 0
         guidance = float(self.s.style_guidance)
-        if not 0.0 <= guidance <= MAX_GUIDANCE:
-            raise ValueError(f"style guidance {guidance:g} is outside 0–{MAX_GUIDANCE:g}")
+        if problem := guidance_problem(guidance):
+            raise ValueError(f"style guidance {problem}")
         if self.s.style is None:
             guidance = 1.0  # nothing to push towards: the conversation's own style alone
         self.sampler = ChainSampler(model, self.s.sampling, self.overlap, guidance)
@@ -273,13 +279,12 @@ class Engine:
         # which no output up to t_b reads
         x = np.pad(x, ((0, 0), (0, max(t_b * w - f_lo, x.shape[1] + (-x.shape[1]) % w)
                                    - x.shape[1]), (0, 0)))
-        own = None
+        # the sampler's branches: the given style (if any), then the conversation's own where
+        # there is none or where guidance needs it as its reference
+        styles = [] if self.fixed_style is None else [self.fixed_style]
         if self.fixed_style is None or self.sampler.branches == 2:
-            own = self.m.run(self.m.manifest.transformer["graphs"]["style"],
-                             {"mel": np.ascontiguousarray(x[:, :, self.m.mel_columns])})[0]
-        styles = [own] if self.fixed_style is None else [self.fixed_style]
-        if self.sampler.branches == 2:
-            styles.append(own)  # the guidance's reference: the conversation's own style
+            styles.append(self.m.run(self.m.manifest.transformer["graphs"]["style"],
+                                     {"mel": np.ascontiguousarray(x[:, :, self.m.mel_columns])})[0])
         a, b = self.ids
         conds = [self.m.run(self.m.manifest.transformer["graphs"]["audio"], {
             "features": np.ascontiguousarray(x[:, :, self.m.cond_columns]), "style": style,

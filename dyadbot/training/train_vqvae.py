@@ -103,7 +103,8 @@ def evaluate_vq(model: MotionVQVAE, x: torch.Tensor) -> dict[str, float]:
            "val_rec_l1_raw": float((recon - x).abs().mean()), "val_perplexity": perplexity,
            "val_used": float((counts > 0).double().mean())}
     levels = model.encode_levels(x)
-    for k in range(1, 1 if model.scalar else levels.shape[-1]):  # a residual tokenizer, first k levels
+    residual = 1 if model.scalar else levels.shape[-1]  # FSQ's last axis is dims, not levels
+    for k in range(1, residual):  # a residual tokenizer decoded from its first k levels
         rk = (model.decode(levels[..., :k]) - model.mean) / model.std
         out[f"val_ratio_l{k}"] = float((rk - xn).abs().mean()) / max(base, 1e-12)
     return out
