@@ -205,15 +205,13 @@ def trained_fsq(tmp_path_factory):
     return run(cfg, clips, "speaker_body", run_dir, LoopSettings.of(cfg, progress=False)), run_dir
 
 
-def test_fsq_tokenizer_trains_round_trips_and_is_refused_by_the_chain(trained_fsq, tmp_path):
+def test_fsq_tokenizer_trains_round_trips_and_exports_its_level_indices(trained_fsq, tmp_path):
     """A scalar-quantised tokenizer learns (beats the mean pose on held-out motion), its codes
-    are code_dim level indices a step that decode to the forward pass, and the transformer
-    and export, which read one code a step, refuse it in one line (decision 23)."""
-    from dyadbot.errors import InputError
-    from dyadbot.modelformat.parts import TOKEN_ORDER
+    are code_dim level indices a step that decode to the forward pass, and its exported
+    graphs give onnxruntime the same indices and motion (decision 26)."""
     from dyadbot.training import checkpoint as ck
-    from dyadbot.training.export import export_vqvae
-    from dyadbot.training.train_transformer import load_vqs
+    from dyadbot.training.export import export_vqvae, run_ort
+    from dyadbot.training.train_vqvae import chain_tokenizer
 
     result, run_dir = trained_fsq
     assert result.val["val_rec_l1"] < 0.85 * result.val["val_mean_pose_l1"], result.val
@@ -224,11 +222,15 @@ def test_fsq_tokenizer_trains_round_trips_and_is_refused_by_the_chain(trained_fs
     assert codes.shape == (2, 8, vq.cfg.code_dim) and int(codes.min()) >= 0 and int(codes.max()) < 5
     with torch.no_grad():
         assert torch.allclose(vq.decode(codes), vq(x).recon, atol=1e-5)
-    with pytest.raises(InputError, match=r"scalar-quantised tokenizer .*the chain transformer"):
-        load_vqs(dict.fromkeys(TOKEN_ORDER, run_dir))
-    with pytest.raises(InputError, match="the exported model reads one code a step"):
-        export_vqvae(ck.load(run_dir), tmp_path)
-    assert not any(tmp_path.iterdir())
+    assert chain_tokenizer(vq, run_dir, "the chain transformer") is vq  # not refused
+    part = export_vqvae(ck.load(run_dir), tmp_path)
+    entry = part.section["streams"]["speaker_body"]
+    assert (entry["code_dims"], entry["codebook_size"]) == (vq.cfg.code_dim, 5)
+    got = run_ort(tmp_path / "vq_speaker_body_encoder.onnx", {"motion": x.numpy()})[0]
+    assert np.array_equal(got, codes.numpy())
+    motion = run_ort(tmp_path / "vq_speaker_body_decoder.onnx", {"indices": got})[0]
+    with torch.no_grad():
+        assert np.allclose(motion, vq.decode(codes).numpy(), atol=1e-4)
 
 
 def test_fsq_with_residual_levels_is_a_config_error():
@@ -238,11 +240,9 @@ def test_fsq_with_residual_levels_is_a_config_error():
         load_config("tiny", ["vq.quantizer=fsq", "vq.levels=2"])
 
 
-def test_window_tokenizer_steps_overlap_only_their_neighbours_and_the_chain_refuses_it(tmp_path):
+def test_window_tokenizer_steps_overlap_only_their_neighbours():
     """`vq.arch = "window"`: a step's code reaches its own frames and half a window into each
-    neighbour's, so steps blend at their boundaries; the chain refuses it for now."""
-    from dyadbot.errors import InputError
-    from dyadbot.training.train_vqvae import one_code_a_step
+    neighbour's, so steps blend at their boundaries."""
     from dyadbot.training.vqvae import MotionVQVAE
 
     cfg = load_config("tiny", ["vq.arch=window", "vq.quantizer=fsq", "vq.fsq_levels=5"]).vq
@@ -257,5 +257,3 @@ def test_window_tokenizer_steps_overlap_only_their_neighbours_and_the_chain_refu
         diff = (vq.decode(changed) - vq.decode(codes)).abs().amax(dim=(0, 2))
     touched = torch.nonzero(diff > 1e-6).flatten().tolist()
     assert touched == list(range(3 * w - w // 2, 4 * w + w // 2))
-    with pytest.raises(InputError, match=r"window-linear tokenizer \(vq.arch = 'window'\)"):
-        one_code_a_step(vq, tmp_path / "run", "the chain transformer")

@@ -10,6 +10,9 @@ full a fresh cache is primed with the last `overlap` steps' tokens (one call per
 With a style guidance g ≠ 1 (emotion editing, docs/generator.md) every call runs twice, on two
 caches: once with the edited conditioning and once with the conversation's own, and codes are
 drawn from own + g · (edited − own) logits (classifier-free guidance, on the style input).
+
+With vector codes (FSQ tokenizers, decision 26) a stream's code at a step is D level indices:
+a slot feeds its D numbers as one token, and each number is drawn from its own L logits.
 """
 
 from __future__ import annotations
@@ -17,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from dyadbot.generator.model import GeneratorModel, StageSpec
-from dyadbot.generator.sampling import SamplingSettings, draw_with
+from dyadbot.generator.sampling import SamplingSettings, draw_rows, draw_with
 from dyadbot.modelformat.parts import TOKEN_ORDER
 from dyadbot.modelformat.step_cache import STACKED, cache_names
 
@@ -49,7 +52,8 @@ class ChainSampler:
         self.guidance = float(guidance)
         # conditioning branches: the one given, and with guidance the conversation's own
         self.branches = 1 if self.guidance == 1.0 else 2
-        self.codes = np.zeros((s, N_STREAMS), np.int64)  # codes of the steps in the cache
+        shape = self.spec.code_shape  # () or (D,): one stream's code at one step
+        self.codes = np.zeros((s, N_STREAMS, *shape), np.int64)  # codes of the steps in the cache
         self.cond = np.zeros((s, self.branches, self.spec.d_model), np.float32)
         self.n = 0
         self.groups = [call_groups(st) for st in self.spec.stages]
@@ -60,7 +64,7 @@ class ChainSampler:
         self.caches = self._empty_caches()
         # per stage, per call group: (its slot indices, [(row of the call's logits, target
         # stream, logit columns)]): what `step` needs per call, worked out once
-        offs, sizes = self.spec.offsets, self.spec.sizes
+        offs, sizes = self.spec.offsets, self.spec.widths
         self.plans = [[(group,
                         [(j, x, slice(offs[x], offs[x] + sizes[x]))
                          for j, k in enumerate(group) for x in st.slots[k].targets])
@@ -77,10 +81,19 @@ class ChainSampler:
         shape = (c.n_layers, 1, c.n_heads, 0, c.head_dim) if stacked else (1, c.n_heads, 0, c.head_dim)
         return tuple(np.zeros(shape, np.float32) for _ in names)
 
-    def _token(self, stage: StageSpec, k: int, previous, current) -> int:
+    def _token(self, stage: StageSpec, k: int, previous, current):
         """Input id of slot k: its stream's code of this step (`current`, -1 where not sampled
-        yet) or, for a lag-1 slot, of the step before (`previous`; None at step 0: BOS)."""
+        yet) or, for a lag-1 slot, of the step before (`previous`; None at step 0: BOS).
+        With vector codes, the (D,) level ids (`current` holds None where not sampled)."""
         slot = stage.slots[k]
+        if self.spec.vector:
+            if slot.lag:
+                if previous is None:
+                    return np.full(self.spec.code_dims, self.spec.bos_id, np.int64)
+                return np.asarray(previous[slot.content], np.int64)
+            if current[slot.content] is None:
+                raise RuntimeError(f"stage {stage.name}: slot {k} needs a code not sampled yet")
+            return np.asarray(current[slot.content], np.int64)
         if slot.lag:
             if previous is None:
                 return self.spec.bos_id
@@ -90,8 +103,9 @@ class ChainSampler:
             raise RuntimeError(f"stage {stage.name}: slot {k} needs a code not sampled yet")
         return int(code) + self.spec.offsets[slot.content]
 
-    def _call(self, i: int, tokens: list[int], position: int, cond: np.ndarray) -> np.ndarray:
-        """One call of stage i: (n,) tokens with their (B, n, d) conditioning per branch →
+    def _call(self, i: int, tokens: list, position: int, cond: np.ndarray) -> np.ndarray:
+        """One call of stage i: (n,) tokens ((n, D) vector codes) with their (B, n, d)
+        conditioning per branch →
         (n, V) logits (guided where there are two branches)."""
         graph = self.spec.stages[i].graph
         sess = self.model.one_token_session(graph) if len(tokens) == 1 else self.model.graph(graph)
@@ -126,16 +140,17 @@ class ChainSampler:
         self.n = h
 
     def step(self, cond: np.ndarray) -> np.ndarray:
-        """Sample the next step's (5,) codes (TOKEN_ORDER) given its (d,) conditioning, or
-        (B, d): one row per branch."""
+        """Sample the next step's (5,) codes (TOKEN_ORDER; (5, D) vector codes) given its
+        (d,) conditioning, or (B, d): one row per branch."""
         if self.n == self.spec.block_steps:
             keep = self.n - self.overlap
             self.reset(self.codes[keep:].copy(), self.cond[keep:].copy())
         t = self.n
         samp, rng = self.sampling, self.rng
         greedy, temperature, top_k = samp.greedy, samp.temperature, samp.top_k
-        previous = self.codes[t - 1].tolist() if t else None
-        current = [-1] * N_STREAMS
+        vector = self.spec.vector
+        previous = (self.codes[t - 1] if vector else self.codes[t - 1].tolist()) if t else None
+        current = [None if vector else -1] * N_STREAMS
         cond = np.asarray(cond, np.float32).reshape(self.branches, -1)
         row = np.ascontiguousarray(cond[:, None])  # (B, 1, d)
         for i, st in enumerate(self.spec.stages):
@@ -145,7 +160,11 @@ class ChainSampler:
                 logits = self._call(i, toks, t * st.n_slots + group[0],
                                     row if n == 1 else np.repeat(row, n, axis=1))
                 for j, x, cols in draws:
-                    current[x] = draw_with(logits[j, cols], greedy, temperature, top_k, rng)
+                    if vector:
+                        current[x] = draw_rows(logits[j, cols].reshape(self.spec.code_dims, -1),
+                                               greedy, temperature, top_k, rng)
+                    else:
+                        current[x] = draw_with(logits[j, cols], greedy, temperature, top_k, rng)
         codes = np.asarray(current, np.int64)
         self.codes[t], self.cond[t] = codes, cond
         self.n += 1

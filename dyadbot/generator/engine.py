@@ -313,7 +313,7 @@ class Engine:
                 seg = self.segments[p][-1]
                 for part in PARTS:
                     if ROLE_STREAMS[seg.role][part] is not None:
-                        seg.codes[part].append(int(codes[SLOT_OF[seg.role, part]]))
+                        seg.codes[part].append(self._code(codes[SLOT_OF[seg.role, part]]))
             self.step_next += 1
             moved = True
             if self.progress:
@@ -325,11 +325,16 @@ class Engine:
                     moved = True
         return moved
 
+    def _code(self, code):
+        """One stream's code of one step as a segment keeps it: an int, or a (D,) array of
+        FSQ level indices (vector codes, decision 26)."""
+        return np.array(code, np.int64) if self.m.chain.vector else int(code)
+
     def _start_segments(self, t: int, hist: list[dict[str, np.ndarray]] | None) -> None:
         sp = self.roles[t]
         for p in range(2):
             role = "speaker" if p == sp else "listener"
-            codes = {part: ([] if hist is None else [int(v) for v in hist[p][part]])
+            codes = {part: ([] if hist is None else [self._code(v) for v in hist[p][part]])
                      for part in PARTS if ROLE_STREAMS[role][part] is not None}
             h = 0 if hist is None else len(next(iter(hist[p].values())))
             self.segments[p].append(Segment(role, t, h, codes))
@@ -358,7 +363,7 @@ class Engine:
             hist.append(codes)
         self._start_segments(t, hist)
         h = min(self.history, hd)
-        ctx = np.zeros((h, len(TOKEN_ORDER)), np.int64)
+        ctx = np.zeros((h, len(TOKEN_ORDER), *self.m.chain.code_shape), np.int64)
         for p in range(2):
             seg = self.segments[p][-1]
             for part, v in seg.codes.items():

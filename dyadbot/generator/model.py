@@ -55,8 +55,8 @@ class StageSpec:
 class ChainSpec:
     """Everything the sampler needs to know about the chain transformer."""
 
-    offsets: tuple[int, ...]  # in TOKEN_ORDER
-    sizes: tuple[int, ...]
+    offsets: tuple[int, ...]  # in TOKEN_ORDER: first logit column of each stream
+    sizes: tuple[int, ...]  # codebook sizes; with vector codes each number's levels
     bos_id: int
     vocab_size: int
     block_steps: int
@@ -70,6 +70,21 @@ class ChainSpec:
     style_context_steps: int  # past steps one style vector sees
     style_dim: int
     identities: tuple[str, ...]
+    code_dims: int = 1  # numbers per code: 1, or D for FSQ vector codes (decision 26)
+
+    @property
+    def vector(self) -> bool:
+        return self.code_dims > 1
+
+    @property
+    def widths(self) -> tuple[int, ...]:
+        """Logit columns of each stream: its codebook, or D numbers × levels."""
+        return tuple(self.code_dims * k for k in self.sizes)
+
+    @property
+    def code_shape(self) -> tuple[int, ...]:
+        """Shape of one stream's code at one step: () or (D,)."""
+        return (self.code_dims,) if self.vector else ()
 
 
 @dataclass
@@ -194,6 +209,9 @@ def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel
     if any(m.codebook_sizes[s] != k for s, k in zip(TOKEN_ORDER, chain.sizes, strict=True)):
         raise ModelDirError(f"{where}: the transformer's codebook sizes differ from the "
                             f"VQ-VAEs'; {REEXPORT}")
+    if any(m.code_dims[s] != chain.code_dims for s in TOKEN_ORDER):
+        raise ModelDirError(f"{where}: the transformer reads {chain.code_dims} number(s) a "
+                            f"code, the VQ-VAEs give {m.code_dims}; {REEXPORT}")
     if face_dim != dims["listener_face"]:
         raise ModelDirError(f"{where}: face regressor and listener face VQ-VAE differ in width; "
                             f"{REEXPORT}")
@@ -261,7 +279,7 @@ def _chain_spec(t: dict) -> ChainSpec:
         int(t["bos_id"]), int(t["vocab_size"]), int(t["block_steps"]), int(cfg["d_model"]),
         int(cache["n_layers"]), int(cache["n_heads"]), int(cache["head_dim"]), tuple(stages),
         int(t["lookahead_frames"]), int(t["audio_receptive_field_frames"]), style_ctx,
-        int(cond["style_dim"]), tuple(t.get("identities") or ()))
+        int(cond["style_dim"]), tuple(t.get("identities") or ()), int(t.get("code_dims", 1)))
 
 
 def _session(path: Path, threads: int, fixed_dims: dict[str, int] | None = None):
@@ -317,7 +335,7 @@ def _probe_reach(model: GeneratorModel, stream: str, n: int = 64) -> int:
     """Codes on each side that one decoded frame depends on, measured by changing one code."""
     rng = np.random.default_rng(0)
     k = model.chain.sizes[TOKEN_ORDER.index(stream)]
-    codes = rng.integers(0, k, (1, n)).astype(np.int64)
+    codes = rng.integers(0, k, (1, n, *model.chain.code_shape)).astype(np.int64)
     other = codes.copy()
     other[0, n // 2] = (other[0, n // 2] + 1 + k // 2) % k
     name = model.decoder(stream)

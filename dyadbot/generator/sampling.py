@@ -61,3 +61,23 @@ def draw_with(logits: np.ndarray, greedy: bool, temperature: float, top_k: int,
     np.add.accumulate(z, out=z)  # the cdf (np.cumsum without its Python layer)
     i = int(z.searchsorted(rng.random() * z[-1], side="right"))
     return min(i, n - 1)
+
+
+def draw_rows(logits: np.ndarray, greedy: bool, temperature: float, top_k: int,
+              rng: np.random.Generator) -> np.ndarray:
+    """(D, L) logits of one vector code (FSQ, decision 26) → (D,) level indices: `draw_with`'s
+    rule applied to each row on its own, with one uniform draw per row in row order."""
+    if greedy:
+        return np.argmax(logits, axis=1).astype(np.int64)
+    z = logits.astype(np.float64)
+    if temperature != 1.0:
+        z /= temperature
+    d, n = z.shape
+    if 0 < top_k < n:
+        kth = np.partition(z, n - top_k, axis=1)[:, n - top_k]
+        z[z < kth[:, None]] = -np.inf
+    z -= z.max(axis=1, keepdims=True)
+    np.exp(z, out=z)
+    np.cumsum(z, axis=1, out=z)
+    u = rng.random(d) * z[:, -1]
+    return np.minimum((z <= u[:, None]).sum(axis=1), n - 1).astype(np.int64)

@@ -1,11 +1,15 @@
 """manifest.json of a model directory: what the runtime needs to know about the ONNX graphs.
 
-Keys (format "dyadbot.model/1"):
+Keys (format "dyadbot.model/1"; format_version 2 where a stream's code is a vector of FSQ
+level indices, `code_dims` > 1 — decision 26 — so a dyadbot that reads only version 1
+refuses it in one line instead of misreading it; one-code models stay version 1):
     format, format_version, created_with
     fps, window (frames per token), n_expr
     token_layout     {"order": [...], "tokens_per_step": 5, "frames_per_step": window}
     codebook_sizes   {stream: K}
-    streams          {stream: {role, part, dim, layout, codebook_size, encoder, decoder}}
+    streams          {stream: {role, part, dim, layout, codebook_size, encoder, decoder,
+                      [code_dims, quantizer]}}: codebook_size is the levels of each
+                     number where code_dims (numbers a step, default 1) is given
     face             {graph, features, in_dim, dim, identities, lookahead} or absent
     transformer      whatever dyadbot.training.export_transformer reports, or absent
     graphs           {name: {file, inputs, outputs, parity_max_abs, quantization}}
@@ -28,7 +32,8 @@ from dyadbot.atomic import atomic_output
 from dyadbot.errors import InputError
 
 FORMAT = "dyadbot.model/1"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # the newest this dyadbot reads and writes
+VECTOR_CODES_VERSION = 2  # the version that brought vector (FSQ) codes
 MANIFEST_FILE = "manifest.json"
 
 
@@ -49,8 +54,19 @@ class Manifest:
     created_with: str = ""
     variance: dict | None = None
 
+    @property
+    def code_dims(self) -> dict[str, int]:
+        """Numbers per code of each stream: 1 for a codebook's index, D for FSQ vectors."""
+        return {s: int(v.get("code_dims", 1)) for s, v in self.streams.items()}
+
+    @property
+    def format_version(self) -> int:
+        """The oldest format version that describes this model."""
+        return VECTOR_CODES_VERSION if any(d > 1 for d in self.code_dims.values()) else 1
+
     def to_dict(self) -> dict:
-        d = {"format": FORMAT, "format_version": FORMAT_VERSION, "created_with": self.created_with,
+        d = {"format": FORMAT, "format_version": self.format_version,
+             "created_with": self.created_with,
              "fps": self.fps, "window": self.window, "n_expr": self.n_expr,
              "token_layout": self.token_layout, "codebook_sizes": self.codebook_sizes,
              "streams": self.streams, "graphs": self.graphs,

@@ -135,10 +135,21 @@ def quantize_int8(path: Path) -> None:
 
 def code_mismatches(path: Path, vq, motion: np.ndarray, tol: float = PARITY_TOL) -> float:
     """Codes onnxruntime picks differently from torch, not counting near-ties (the two codes'
-    squared distances to the latent within `tol` relative): float rounding may pick either."""
+    squared distances to the latent within `tol` relative): float rounding may pick either.
+    For an FSQ tokenizer: level indices that differ where the latent is not within `tol`
+    of a rounding boundary."""
     got = run_ort(path, {"motion": motion})[0].reshape(-1)
     with torch.no_grad():
         z = vq.latents(torch.from_numpy(motion))
+    if vq.scalar:
+        q = vq.quantizer
+        t = (torch.tanh(z.double()) * q.half + q.half).reshape(-1).numpy()
+        want = np.round(t).astype(np.int64)
+        if got.shape != want.shape:
+            return float("inf")
+        near_tie = np.abs(np.abs(t - np.floor(t)) - 0.5) <= tol * (1.0 + np.abs(t))
+        return float(np.count_nonzero((got != want) & ~near_tie))
+    with torch.no_grad():
         d = vq.quantizer.distances(z.reshape(-1, z.shape[-1])).double().numpy()
     want = d.argmin(axis=1)
     if got.shape != want.shape:
@@ -180,20 +191,25 @@ class VQDecoderGraph(nn.Module):
 
 
 def export_vqvae(c: ck.Checkpoint, out: Path) -> ExportPart:
-    from dyadbot.training.train_vqvae import codebook_fingerprint, load_vqvae, one_code_a_step
+    from dyadbot.training.train_vqvae import chain_tokenizer, codebook_fingerprint, load_vqvae
 
-    vq = one_code_a_step(load_vqvae(c.path)[0], c.path, "the exported model")
+    vq = chain_tokenizer(load_vqvae(c.path)[0], c.path, "the exported model")
     name, dim, window = c.meta["stream"], int(c.meta["dim"]), vq.cfg.window
     rng = np.random.default_rng(0)
     stats_mean, stats_std = vq.mean.numpy(), vq.std.numpy()
     motion = (stats_mean + stats_std * rng.normal(size=(2, 8 * window, dim))).astype(np.float32)
-    indices = rng.integers(0, vq.cfg.codebook_size, (2, 8)).astype(np.int64)
+    # an FSQ code is code_dim level indices a step (decision 26), a codebook's one index
+    levels = vq.cfg.fsq_levels if vq.scalar else vq.cfg.codebook_size
+    per_step = (vq.cfg.code_dim,) if vq.scalar else ()
+    indices = rng.integers(0, levels, (2, 8, *per_step)).astype(np.int64)
+    shape = f", {vq.cfg.code_dim}" if vq.scalar else ""
+    what = "FSQ level indices" if vq.scalar else "code indices"
     enc = GraphInfo(f"vq_{name}_encoder", f"vq_{name}_encoder.onnx",
                     {"motion": f"(batch, frames, {dim}) float32: raw {c.meta['part']} features, "
                                f"frames a multiple of {window}"},
-                    {"indices": f"(batch, frames/{window}) int64: code indices"})
+                    {"indices": f"(batch, frames/{window}{shape}) int64: {what}"})
     dec = GraphInfo(f"vq_{name}_decoder", f"vq_{name}_decoder.onnx",
-                    {"indices": f"(batch, steps) int64 in 0..{vq.cfg.codebook_size - 1}"},
+                    {"indices": f"(batch, steps{shape}) int64 in 0..{levels - 1}"},
                     {"motion": f"(batch, steps*{window}, {dim}) float32: raw features"})
     enc_m, dec_m = VQEncoderGraph(vq), VQDecoderGraph(vq)
     export_onnx(enc_m, (torch.from_numpy(motion),), out / enc.file, ["motion"], ["indices"],
@@ -206,8 +222,9 @@ def export_vqvae(c: ck.Checkpoint, out: Path) -> ExportPart:
     section = {"streams": {name: {
         "role": c.meta["role"], "part": c.meta["part"], "dim": dim,
         "layout": part_layout(c.meta["part"], int(c.meta["n_expr"])),
-        "codebook_size": vq.cfg.codebook_size, "encoder": enc.name, "decoder": dec.name,
-        "codebook_fingerprint": codebook_fingerprint(vq)}}}
+        "codebook_size": levels, "encoder": enc.name, "decoder": dec.name,
+        "codebook_fingerprint": codebook_fingerprint(vq),
+        **({"code_dims": vq.cfg.code_dim, "quantizer": "fsq"} if vq.scalar else {})}}}
     checks = [lambda f: {enc.name: code_mismatches(f / enc.file, vq, motion)},
               lambda f: {dec.name: max_abs_diff(f / dec.file, dec_m, {"indices": indices})}]
     return ExportPart("vqvae", graphs, section, c.meta, c.metrics or {}, checks)

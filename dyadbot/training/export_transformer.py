@@ -87,7 +87,9 @@ def export_audio_encoder(model: ChainGenerator, path: Path) -> Path:
 def export_step(net: ChainTransformer, path: Path) -> Path:
     c = net.cfg
     past = torch.randn(c.n_layers, 1, c.n_heads, 3, c.head_dim)
-    args = (torch.ones(1, 2, dtype=torch.long), torch.tensor(3), torch.randn(1, 2, c.d_model),
+    per_token = (c.code_dims,) if c.vector else ()  # vector codes: D level ids a token
+    args = (torch.ones(1, 2, *per_token, dtype=torch.long), torch.tensor(3),
+            torch.randn(1, 2, c.d_model),
             past, past.clone())
     cache = {1: "batch", 3: "past"}
     return _export(_Step(net), args, path,
@@ -132,6 +134,7 @@ def manifest_entry(model: ChainGenerator) -> dict:
         "config": cfg.to_dict(),
         "token_order": list(TOKEN_ORDER),
         "codebook_sizes": dict(zip(TOKEN_ORDER, cfg.codebook_sizes, strict=True)),
+        **({"code_dims": cfg.code_dims} if cfg.vector else {}),
         "offsets": dict(zip(TOKEN_ORDER, cfg.offsets, strict=True)),
         "vocab_size": cfg.vocab_size,
         "bos_id": cfg.bos_id,
@@ -163,8 +166,10 @@ def _parity_inputs(model: ChainGenerator, seed: int = 0) -> dict[str, dict[str, 
                "listener_id": np.array([cond.n_identities, 0], np.int64)}}
     for i in range(len(model.stages)):
         past = rng.normal(size=(2, c.n_layers, 2, c.n_heads, 6, c.head_dim)).astype(np.float32)
+        tokens = (rng.integers(0, c.bos_id + 1, size=(2, 3, c.code_dims)) if c.vector
+                  else rng.integers(0, c.vocab_size + 1, size=(2, 3)))
         out[Path(step_file(model, i)).stem] = {
-            "tokens": rng.integers(0, c.vocab_size + 1, size=(2, 3)).astype(np.int64),
+            "tokens": tokens.astype(np.int64),
             "position": np.array(6, np.int64),
             "cond": rng.normal(size=(2, 3, c.d_model)).astype(np.float32),
             "past_keys": past[0], "past_values": past[1]}
@@ -195,11 +200,14 @@ def export(ckpt, out_dir: Path):
     for p in files.steps:
         infos.append(GraphInfo(
             p.stem, p.name,
-            {"tokens": f"(batch, n) int64 in 0..{c.vocab_size} ({c.bos_id} = BOS)",
+            {"tokens": (f"(batch, n, {c.code_dims}) int64: each number's level in "
+                        f"0..{c.bos_id - 1}, {c.bos_id} = BOS" if c.vector else
+                        f"(batch, n) int64 in 0..{c.vocab_size} ({c.bos_id} = BOS)"),
              "position": "() int64: position of the first token = past length",
              "cond": f"(batch, n, {c.d_model}) float32: conditioning of each token's step",
              "past_keys": cache, "past_values": cache},
-            {"logits": f"(batch, n, {c.vocab_size}) float32: stream s = its offset slice",
+            {"logits": f"(batch, n, {c.vocab_size}) float32: stream s = its offset slice"
+                       + (f" of {c.code_dims} x {c.bos_id} (number, level)" if c.vector else ""),
              "present_keys": cache.replace("past", "past+n"),
              "present_values": cache.replace("past", "past+n")}))
     modules = {"style_encoder": model.style_encoder, "audio_encoder": model.conditioner,

@@ -46,8 +46,9 @@ def random_feeds(sess, window: int, codes: int, seed: int = 0) -> list[dict[str,
         feed = {}
         for a in sess.get_inputs():
             width = a.shape[-1] if isinstance(a.shape[-1], int) else None
-            if a.name == "indices":
-                feed[a.name] = rng.integers(0, codes, (batch, steps)).astype(np.int64)
+            if a.name == "indices":  # (batch, steps), or (batch, steps, D) FSQ level indices
+                per_step = (width,) if len(a.shape) == 3 and width else ()
+                feed[a.name] = rng.integers(0, codes, (batch, steps, *per_step)).astype(np.int64)
             elif a.name in ("identity", "speaker_id", "listener_id"):
                 feed[a.name] = np.zeros(batch, np.int64)
             elif a.name == "style" and width:
@@ -94,10 +95,12 @@ def split_step_file(path: Path, transformer: dict, stage: dict) -> bool:
         return False
     out = path.with_name(path.name + ".layers")
     split_cache(path, n, out)
+    dims = int(transformer.get("code_dims", 1))  # vector codes: D level ids a token
+    ids = int(transformer["bos_id"]) + 1 if dims > 1 else int(transformer["vocab_size"]) + 1
     try:
         check_same(path, out, n, int(c["n_heads"]), int(c["head_dim"]),
-                   int(transformer["config"]["d_model"]), int(transformer["vocab_size"]) + 1,
-                   max_tokens(transformer, stage))
+                   int(transformer["config"]["d_model"]), ids,
+                   max_tokens(transformer, stage), code_dims=dims)
     except ValueError:
         out.unlink()
         raise

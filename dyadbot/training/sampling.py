@@ -25,7 +25,11 @@ class SamplingConfig:
 
 
 def draw(logits: torch.Tensor, cfg: SamplingConfig, gen: torch.Generator) -> torch.Tensor:
-    """(B, K) logits → (B,) codes by temperature / top-k sampling."""
+    """(B, K) logits → (B,) codes by temperature / top-k sampling; (B, D, L) logits of
+    vector codes → (B, D) level indices, each number drawn on its own."""
+    if logits.dim() == 3:
+        b, d, k = logits.shape
+        return draw(logits.reshape(b * d, k), cfg, gen).reshape(b, d)
     if cfg.temperature <= 0:
         return logits.argmax(dim=-1)
     z = logits / cfg.temperature
@@ -37,15 +41,18 @@ def draw(logits: torch.Tensor, cfg: SamplingConfig, gen: torch.Generator) -> tor
 
 def _content(net: ChainTransformer, codes: torch.Tensor, t: int, k: int) -> torch.Tensor:
     slot = net.layout.slots[k]
+    rest = codes.shape[3:]  # () or (D,) with vector codes
     if t - slot.lag < 0:
-        return torch.full((codes.shape[0], 1), net.cfg.bos_id, dtype=torch.long)
-    return codes[:, t - slot.lag, slot.content:slot.content + 1] + net.cfg.offsets[slot.content]
+        return torch.full((codes.shape[0], 1, *rest), net.cfg.bos_id, dtype=torch.long)
+    code = codes[:, t - slot.lag, slot.content:slot.content + 1]
+    return code if net.cfg.vector else code + net.cfg.offsets[slot.content]
 
 
 @torch.no_grad()
 def run_schedule(model: ChainGenerator, cond: torch.Tensor, codes: torch.Tensor | None = None,
                  given: tuple[int, ...] = (), cfg: SamplingConfig | None = None):
-    """Step the cache over cond's T steps; returns (codes (B,T,5), {stream: (B,T,K) logits}).
+    """Step the cache over cond's T steps; returns (codes (B,T,5), {stream: (B,T,K) logits});
+    with vector codes (B,T,5,D) and (B,T,D,L).
 
     Streams in `given` (or all, when `codes` is given and `given` is empty) are teacher-forced
     from `codes`; the others are sampled. With `codes` and no `given`, every stream is forced
@@ -54,7 +61,9 @@ def run_schedule(model: ChainGenerator, cond: torch.Tensor, codes: torch.Tensor 
     cfg = cfg or SamplingConfig()
     b, t_steps, _ = cond.shape
     forced = set(given) if given or codes is None else set(range(N_STREAMS))
-    out = torch.zeros(b, t_steps, N_STREAMS, dtype=torch.long)
+    c = model.cfg
+    rest = (c.code_dims,) if c.vector else ()
+    out = torch.zeros(b, t_steps, N_STREAMS, *rest, dtype=torch.long)
     if codes is not None:
         out[:, :, sorted(forced)] = codes[:, :t_steps, sorted(forced)]
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -67,8 +76,10 @@ def run_schedule(model: ChainGenerator, cond: torch.Tensor, codes: torch.Tensor 
                 pos = torch.tensor(t * net.layout.n_slots + k)
                 lg, pk, pv = net.step(_content(net, out, t, k), pos, cond[:, t:t + 1], pk, pv)
                 for s in slot.targets:
-                    off, size = net.cfg.offsets[s], net.cfg.codebook_sizes[s]
+                    off, size = net.cfg.offsets[s], net.cfg.widths[s]
                     row = lg[:, 0, off:off + size]
+                    if c.vector:
+                        row = row.reshape(b, c.code_dims, -1)
                     logits.setdefault(s, []).append(row)
                     if s not in forced:
                         out[:, t, s] = draw(row, cfg, gen)

@@ -162,8 +162,10 @@ def split_cache_model(model, n_layers: int):
 
 
 def check_same(stacked: Path | bytes, per_layer: Path | bytes, n_layers: int, n_heads: int,
-               head_dim: int, d_model: int, vocab: int, max_tokens: int, seed: int = 0) -> None:
-    """Run both graphs on the same random calls (batch 1 and 2, 1 to 11 tokens, pasts from
+               head_dim: int, d_model: int, vocab: int, max_tokens: int, seed: int = 0,
+               code_dims: int = 1) -> None:
+    """Run both graphs on the same random calls (batch 1 and 2, 1 to 11 tokens — of
+    `code_dims` level ids each where that is above 1 — pasts from
     none to a full cache of `max_tokens` positions, with and without onnxruntime's
     one-token dimension overrides); raise ValueError unless every logit and cache value is
     bit-identical."""
@@ -191,7 +193,8 @@ def check_same(stacked: Path | bytes, per_layer: Path | bytes, n_layers: int, n_
     for batch, n, past in sorted(calls):
         pk, pv = (rng.normal(size=(n_layers, batch, n_heads, past, head_dim)).astype(np.float32)
                   for _ in range(2))
-        feed = {"tokens": rng.integers(0, vocab, (batch, n)).astype(np.int64),
+        per_token = (code_dims,) if code_dims > 1 else ()
+        feed = {"tokens": rng.integers(0, vocab, (batch, n, *per_token)).astype(np.int64),
                 "position": np.array(past, np.int64),
                 "cond": rng.normal(size=(batch, n, d_model)).astype(np.float32)}
         s_feed = {**feed, ins_s[0]: pk, ins_s[1]: pv}

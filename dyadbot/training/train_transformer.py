@@ -81,7 +81,7 @@ def chain_config(cfg: TrainConfig, feature_dim: int, n_identities: int,
 class TokenClip:
     """One speaker/listener pairing of a stretch of a clip, as codes and speaker audio."""
 
-    codes: np.ndarray  # (T, 5) int64, TOKEN_ORDER
+    codes: np.ndarray  # (T, 5) int64, TOKEN_ORDER; FSQ tokenizers: (T, 5, D) level indices
     features: np.ndarray  # (window*T, F) float32, normalised
     mel: np.ndarray  # (window*T, n_mels) float32, normalised
     speaker_id: int
@@ -224,8 +224,11 @@ def tokenize(clips: Sequence[Clip], segments: Sequence[Segment], vqs: Mapping[st
                 continue
             who = {"speaker": seg, "listener": None if q is None else
                    Segment(seg.clip, q, seg.start, seg.end)}
+            per_step = {name: (vqs[name].cfg.code_dim,) if vqs[name].scalar else ()
+                        for name in TOKEN_ORDER}
             codes = np.stack([_encode(vqs[name], clips, who[stream(name).role], stream(name).part,
-                                      n_expr) if present[k] else np.zeros(n // window, np.int64)
+                                      n_expr) if present[k]
+                              else np.zeros((n // window, *per_step[name]), np.int64)
                               for k, name in enumerate(TOKEN_ORDER)], axis=1)
             full = speaker_rows(clip, p, seg, stats, voice)
             names = clip.motion.names
@@ -255,7 +258,7 @@ def _encode(vq, clips, seg: Segment, part: str, n_expr: int) -> np.ndarray:
 
 def load_vqs(paths: Mapping[str, str | Path], device: str = "cpu") -> dict[str, torch.nn.Module]:
     """{stream: VQ-VAE} from checkpoint files or run folders, one per TOKEN_ORDER stream."""
-    from dyadbot.training.train_vqvae import load_vqvae, one_code_a_step
+    from dyadbot.training.train_vqvae import chain_tokenizer, load_vqvae
 
     missing = [s for s in TOKEN_ORDER if s not in paths]
     if missing:
@@ -267,7 +270,14 @@ def load_vqs(paths: Mapping[str, str | Path], device: str = "cpu") -> dict[str, 
         if c.meta.get("stream") != name:
             raise InputError(f"{c.path}: is the VQ-VAE of {c.meta.get('stream')!r}, "
                              f"not of {name!r}")
-        out[name] = one_code_a_step(model, c.path, "the chain transformer")
+        out[name] = chain_tokenizer(model, c.path, "the chain transformer")
+    kinds = {name: (vq.cfg.code_dim, vq.cfg.fsq_levels) if vq.scalar else "codebook"
+             for name, vq in out.items()}
+    if len(set(kinds.values())) > 1:
+        shown = ", ".join(f"{n}: " + (f"FSQ {k[0]} x {k[1]}" if isinstance(k, tuple) else k)
+                          for n, k in kinds.items())
+        raise InputError(f"the five VQ-VAEs must quantise alike, all with one codebook or "
+                         f"all FSQ of one size ({shown}); retrain the odd ones")
     return out
 
 
@@ -278,7 +288,9 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
     if any(c.features is None for c in clips):
         raise InputError("the transformer needs audio: every clip needs its audio.wav")
     vqs = load_vqs(vq_paths)
-    sizes = {int(v.cfg.codebook_size) for v in vqs.values()}
+    levels = {s: int(v.cfg.fsq_levels if v.scalar else v.cfg.codebook_size)
+              for s, v in vqs.items()}  # an FSQ code's levels per number (decision 26)
+    code_dims = int(vqs[TOKEN_ORDER[0]].cfg.code_dim) if vqs[TOKEN_ORDER[0]].scalar else 1
     windows = {int(v.cfg.window) for v in vqs.values()}
     if len(windows) != 1:
         raise InputError(f"the VQ-VAEs use different windows {sorted(windows)}; retrain them "
@@ -288,9 +300,9 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
     ids = IdentityTable.of(clips)
     feature_dim = int(content_columns(stats, cfg.transformer.features).size)
     n_mels = int(content_columns(stats, ["mel"]).size)
-    mcfg = chain_config(cfg, feature_dim, len(ids) - 1, max(sizes), n_mels)
-    mcfg = ChainConfig.from_dict({**mcfg.to_dict(), "codebook_sizes": [
-        int(vqs[s].cfg.codebook_size) for s in TOKEN_ORDER]})
+    mcfg = chain_config(cfg, feature_dim, len(ids) - 1, max(levels.values()), n_mels)
+    mcfg = ChainConfig.from_dict({**mcfg.to_dict(), "code_dims": code_dims,
+                                  "codebook_sizes": [levels[s] for s in TOKEN_ORDER]})
     args = (stats, cfg.transformer.features, ids, cfg.n_expr, mcfg.block_steps, windows.pop(),
             cfg.transformer.voice_normalise)
     train_data = tokenize(clips, split.train, vqs, *args)

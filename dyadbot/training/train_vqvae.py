@@ -116,30 +116,27 @@ def run(cfg: TrainConfig, clips: Sequence[Clip], stream_name: str, run_dir: Path
 
 
 def codebook_fingerprint(model: MotionVQVAE) -> str:
-    """A short hash of the codebook: which codes a transformer was trained on."""
+    """A short hash of the codebook: which codes a transformer was trained on. A scalar
+    (FSQ) tokenizer has no codebook; its code is the encoder that picks the levels, so the
+    hash is of the encoder's weights."""
     import hashlib
 
-    data = model.quantizer.codebook.detach().cpu().contiguous().numpy().tobytes()
+    if model.scalar:
+        parts = [t.detach().cpu().contiguous().numpy().tobytes()
+                 for t in model.encoder.state_dict().values()]
+        data = b"".join([str(model.cfg.fsq_levels).encode(), *parts])
+    else:
+        data = model.quantizer.codebook.detach().cpu().contiguous().numpy().tobytes()
     return hashlib.sha1(data).hexdigest()[:16]
 
 
-def one_code_a_step(vq: MotionVQVAE, path: str | Path, use: str) -> MotionVQVAE:
+def chain_tokenizer(vq: MotionVQVAE, path: str | Path, use: str) -> MotionVQVAE:
     """`vq`, or InputError where it is a residual tokenizer: the chain transformer and the
-    runtime read one code a step (decision 23)."""
+    runtime read one code a step, or one vector of FSQ level indices (decisions 23, 26)."""
     if vq.cfg.levels > 1:
         raise InputError(f"{path}: is a residual tokenizer (vq.levels = {vq.cfg.levels}); "
-                         f"{use} reads one code a step, so train it with vq.levels = 1 "
-                         "(residual levels are for measuring capacity, decision 23)")
-    if vq.cfg.arch != "conv":
-        raise InputError(f"{path}: is a window-linear tokenizer (vq.arch = '{vq.cfg.arch}'); "
-                         f"{use} needs the conv tokenizer (vq.arch = 'conv') for now: the "
-                         "window tokenizer is for measuring capacity until the model format "
-                         "carries it (decision 23)")
-    if vq.scalar:
-        raise InputError(f"{path}: is a scalar-quantised tokenizer (vq.quantizer = 'fsq'); "
-                         f"{use} reads one code a step, so train it with vq.quantizer = 'ema' "
-                         "(FSQ tokenizers are for measuring capacity until the model format "
-                         "carries them, decision 23)")
+                         f"{use} reads one code a step (or one FSQ vector), so train it with "
+                         "vq.levels = 1 (residual levels are for measuring capacity, decision 23)")
     return vq
 
 

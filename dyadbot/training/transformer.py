@@ -12,6 +12,13 @@ All streams share one vocabulary: stream s's code c is token `offsets[s] + c`; t
 `bos_id` is the begin token. The head is one linear layer over the whole vocabulary; the
 logits for stream s are its columns `offsets[s] : offsets[s] + codebook_sizes[s]`.
 
+A model may read vector codes instead (`ChainConfig.code_dims` D > 1, the finite-scalar
+tokenizers of decision 26): a stream's code at a step is D numbers, each one of
+`codebook_sizes[s]` levels. A slot's input is then the sum of D embeddings, one per
+(stream, number, level) — the level ids L and L+1 of each number are BOS and absent — and
+the stream's logits are D × L columns, one softmax per number (factorised: the numbers of
+one step are independent given the context).
+
 Training windows may lack streams (a speaker-only clip has no listener; a clip may have no
 real face): `present` (B, 5) says which streams a window carries. An absent stream's
 tokens are fed as the input-only id `absent_id` (one more embedding row, present when
@@ -152,6 +159,7 @@ class ChainConfig:
     variant: str = "full"  # or an ablation: no-chain | no-speaker-listener-chain | split
     condition: ConditionConfig = field(default_factory=ConditionConfig)
     absent_token: bool = False  # an input id for streams a training window lacks
+    code_dims: int = 1  # numbers per code: 1 = one code a step; D > 1 = FSQ vector codes
 
     def __post_init__(self) -> None:
         if self.d_model % self.n_heads:
@@ -162,6 +170,11 @@ class ChainConfig:
         if len(self.codebook_sizes) != N_STREAMS or min(self.codebook_sizes) < 2:
             raise InputError(f"transformer codebook_sizes needs {N_STREAMS} sizes ≥ 2 "
                              f"(order {', '.join(TOKEN_ORDER)})")
+        if self.code_dims < 1:
+            raise InputError(f"transformer code_dims must be >= 1, got {self.code_dims}")
+        if self.vector and len(set(self.codebook_sizes)) != 1:
+            raise InputError("vector codes (code_dims > 1) need one level count for every "
+                             f"stream, got {self.codebook_sizes}")
         layouts_for(self.variant)  # validates the name
 
     @property
@@ -169,39 +182,56 @@ class ChainConfig:
         return self.d_model // self.n_heads
 
     @property
+    def vector(self) -> bool:
+        """Whether a code is a vector of `code_dims` level indices (FSQ tokenizers)."""
+        return self.code_dims > 1
+
+    @property
+    def widths(self) -> tuple[int, ...]:
+        """Logit columns per stream: its codebook size, or D × levels for vector codes."""
+        return tuple(self.code_dims * k for k in self.codebook_sizes)
+
+    @property
     def offsets(self) -> tuple[int, ...]:
         out, acc = [], 0
-        for k in self.codebook_sizes:
+        for k in self.widths:
             out.append(acc)
             acc += k
         return tuple(out)
 
     @property
     def vocab_size(self) -> int:
-        """Output width (all streams' codes); the BOS id is this number."""
-        return sum(self.codebook_sizes)
+        """Output width (all streams' codes); with one code a step also the BOS id."""
+        return sum(self.widths)
 
     @property
     def bos_id(self) -> int:
-        return self.vocab_size
+        """The begin token; with vector codes the level id that marks BOS in each number."""
+        return self.codebook_sizes[0] if self.vector else self.vocab_size
 
     @property
     def absent_id(self) -> int:
         """Input id of an absent stream's token (only with `absent_token`)."""
-        return self.vocab_size + 1
+        return self.bos_id + 1
 
     @property
     def n_input_ids(self) -> int:
-        """Rows of the token embedding: the vocabulary, BOS and (maybe) the absent id."""
+        """Rows of the token embedding: the vocabulary, BOS and (maybe) the absent id; with
+        vector codes L + 2 ids for each number of each stream."""
+        if self.vector:
+            return N_STREAMS * self.code_dims * (self.codebook_sizes[0] + 2)
         return self.vocab_size + 1 + int(self.absent_token)
 
     def to_dict(self) -> dict:
-        """JSON-ready fields; `absent_token` only when set, so a model without it is
-        described (checkpoint meta, manifest) exactly as before the field existed."""
+        """JSON-ready fields; `absent_token` and `code_dims` only when set, so a model
+        without them is described (checkpoint meta, manifest) exactly as before the fields
+        existed."""
         from dataclasses import asdict
         out = asdict(self)
         if not self.absent_token:
             del out["absent_token"]
+        if not self.vector:
+            del out["code_dims"]
         return out
 
     @classmethod
@@ -269,6 +299,13 @@ class ChainTransformer(nn.Module):
         self.register_buffer("same_tab", torch.tensor(layout.same_step).flatten(), False)
         self.register_buffer("past_tab", torch.tensor(layout.past_step).flatten(), False)
         self.apply(_init)
+        if cfg.vector:  # vector codes: slot k's numbers index stream content(k)'s rows
+            levels, dims = cfg.codebook_sizes[0] + 2, cfg.code_dims
+            stream = torch.tensor([sl.content for sl in layout.slots])
+            base = (stream[:, None] * dims + torch.arange(dims)) * levels  # (n_slots, D)
+            self.register_buffer("input_base", base, False)
+            # D embeddings are summed: scale them so the sum starts as one embedding would
+            nn.init.normal_(self.tok.weight, std=0.02 / math.sqrt(dims))
 
     @property
     def block_tokens(self) -> int:
@@ -294,7 +331,8 @@ class ChainTransformer(nn.Module):
 
     def step(self, tokens: torch.Tensor, position: torch.Tensor, cond: torch.Tensor,
              past_keys: torch.Tensor, past_values: torch.Tensor):
-        """(B,n) token ids at positions position.., (B,n,d) conditioning, cache → logits, cache.
+        """(B,n) token ids ((B,n,D) level ids with vector codes) at positions position..,
+        (B,n,d) conditioning, cache → logits, cache.
 
         Returns logits (B, n, vocab_size) and the present keys/values
         (n_layers, B, n_heads, P+n, head_dim). `position` is a 0-d int64 tensor equal to P.
@@ -302,7 +340,9 @@ class ChainTransformer(nn.Module):
         n, past = tokens.shape[1], past_keys.shape[3]
         pos = position + torch.arange(n, device=tokens.device)
         s = self.layout.n_slots
-        x = self.tok(tokens) + self.slot(pos % s) + self.step_pos(pos // s) + cond
+        emb = (self.tok(tokens + self.input_base[pos % s]).sum(dim=2) if self.cfg.vector
+               else self.tok(tokens))
+        x = emb + self.slot(pos % s) + self.step_pos(pos // s) + cond
         x = self.drop(x)
         bias = self.attention_bias(position, n, past)
         keys, values = [], []
@@ -314,7 +354,8 @@ class ChainTransformer(nn.Module):
         return logits, torch.stack(keys), torch.stack(values)
 
     def forward(self, tokens: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
-        """Full pass over positions 0..L-1: (B,L) ids, (B,L,d) conditioning → (B,L,vocab)."""
+        """Full pass over positions 0..L-1: (B,L) ids ((B,L,D) with vector codes), (B,L,d)
+        conditioning → (B,L,vocab)."""
         if tokens.shape[1] > self.block_tokens:
             raise InputError(f"{tokens.shape[1]} tokens exceed the block of "
                              f"{self.block_tokens} ({self.cfg.block_steps} steps)")
@@ -326,31 +367,40 @@ class ChainTransformer(nn.Module):
 
     def content_ids(self, codes: torch.Tensor, present: torch.Tensor | None = None
                     ) -> torch.Tensor:
-        """(B,T,5) codes in TOKEN_ORDER → (B, T*n_slots) content token ids.
+        """(B,T,5) codes in TOKEN_ORDER → (B, T*n_slots) content token ids; vector codes
+        (B,T,5,D) → (B, T*n_slots, D) level ids.
 
         With `present` (B,5) bool, an absent stream's codes become `absent_id` (a lag-1
         slot still carries BOS at step 0: nothing came before either way).
         """
-        b, t, _ = codes.shape
-        off = torch.tensor(self.cfg.offsets, device=codes.device)
-        ids = codes + off
+        b, t = codes.shape[:2]
+        rest = codes.shape[3:]  # () or (D,)
+        ids = codes if self.cfg.vector else codes + torch.tensor(self.cfg.offsets,
+                                                                 device=codes.device)
         if present is not None and not bool(present.all()):
             if not self.cfg.absent_token:
                 raise InputError("a window lacks streams but the model has no absent token; "
                                  "build it with ChainConfig(absent_token=True)")
-            ids = torch.where(present[:, None, :], ids, self.cfg.absent_id)
-        bos = torch.full((b, 1, N_STREAMS), self.cfg.bos_id, device=codes.device,
+            mask = present[:, None, :].reshape(b, 1, N_STREAMS, *(1,) * len(rest))
+            ids = torch.where(mask, ids, self.cfg.absent_id)
+        bos = torch.full((b, 1, N_STREAMS, *rest), self.cfg.bos_id, device=codes.device,
                          dtype=codes.dtype)
         prev = torch.cat([bos, ids[:, :-1]], dim=1)
         cols = [(prev if s.lag else ids)[:, :, s.content] for s in self.layout.slots]
-        return torch.stack(cols, dim=2).reshape(b, t * self.layout.n_slots)
+        return torch.stack(cols, dim=2).reshape(b, t * self.layout.n_slots, *rest)
 
     def stream_logits(self, logits: torch.Tensor) -> dict[int, torch.Tensor]:
-        """(B, T*n_slots, vocab) → {target stream: (B, T, codebook size)}."""
+        """(B, T*n_slots, vocab) → {target stream: (B, T, codebook size)}; vector codes:
+        (B, T, D, levels)."""
         b, length, v = logits.shape
-        per = logits.view(b, length // self.layout.n_slots, self.layout.n_slots, v)
-        off, size = self.cfg.offsets, self.cfg.codebook_sizes
-        return {s: per[:, :, k, off[s]:off[s] + size[s]] for s, k in self.layout.targets.items()}
+        steps = length // self.layout.n_slots
+        per = logits.view(b, steps, self.layout.n_slots, v)
+        off, size = self.cfg.offsets, self.cfg.widths
+        out = {s: per[:, :, k, off[s]:off[s] + size[s]] for s, k in self.layout.targets.items()}
+        if self.cfg.vector:
+            d = self.cfg.code_dims
+            out = {s: lg.reshape(b, steps, d, -1) for s, lg in out.items()}
+        return out
 
 
 class ChainGenerator(nn.Module):

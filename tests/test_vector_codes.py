@@ -1,0 +1,165 @@
+"""Vector codes (decision 26): FSQ tokenizers give D level indices a step per stream; the
+chain transformer reads and predicts them, the exporter writes format version 2, and the
+onnxruntime generator samples, re-encodes and decodes them."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+import soundfile as sf
+
+torch = pytest.importorskip("torch")
+
+from dyadbot.generator import (  # noqa: E402
+    GenerationSettings,
+    SamplingSettings,
+    generate,
+    load_conversation,
+    load_model,
+    style_vector,
+)
+from dyadbot.generator.chain import ChainSampler  # noqa: E402
+from dyadbot.generator.errors import ModelDirError  # noqa: E402
+from dyadbot.generator.features import normalise, person_features  # noqa: E402
+from dyadbot.generator.sampling import draw_rows, draw_with  # noqa: E402
+from dyadbot.modelformat.parts import TOKEN_ORDER  # noqa: E402
+from dyadbot.training.toy import toy_motion  # noqa: E402
+
+LEVELS = 5
+
+
+@pytest.fixture(scope="module")
+def fsq_model(tmp_path_factory):
+    """The tiny preset with window-linear FSQ tokenizers (5 levels) for all five streams,
+    a few steps each → exported folder."""
+    from dyadbot.training.config import load_config
+    from dyadbot.training.export import export_model_dir
+    from dyadbot.training.loop import LoopSettings, train
+    from dyadbot.training.toy import toy_clips
+    from dyadbot.training.train_face import face_task
+    from dyadbot.training.train_transformer import run
+    from dyadbot.training.train_vqvae import vqvae_task
+
+    torch.set_num_threads(1)
+    root = tmp_path_factory.mktemp("fsq_model")
+    clips = toy_clips(3, 6.0, seed=5, audio=True)
+    cfg = load_config("tiny", ["vq.optim.steps=30", "face.optim.steps=20",
+                               "transformer.optim.steps=20", "transformer.block_size=40",
+                               "log_every=10", "val_every=30", "ckpt_every=30",
+                               "vq.arch=window", "vq.quantizer=fsq", f"vq.fsq_levels={LEVELS}"])
+    settings = LoopSettings.of(cfg, progress=False)
+    runs = {s: train(vqvae_task(cfg, clips, s), root / s, settings).run_dir for s in TOKEN_ORDER}
+    face = train(face_task(cfg, clips), root / "face", settings).run_dir
+    run(cfg, clips, root / "transformer", settings, vq_paths=runs)
+    export_model_dir([*runs.values(), face, root / "transformer"], root / "model")
+    return root
+
+
+@pytest.fixture(scope="module")
+def model(fsq_model):
+    return load_model(fsq_model / "model")
+
+
+@pytest.fixture(scope="module")
+def conversation_wav(tmp_path_factory):
+    _, audio = toy_motion(12.0, seed=11)
+    path = tmp_path_factory.mktemp("conv") / "conv.wav"
+    sf.write(path, audio.T, 16000)
+    return path
+
+
+def test_manifest_says_vector_codes_and_a_newer_format(fsq_model, model):
+    m = json.loads((fsq_model / "model" / "manifest.json").read_text())
+    assert m["format_version"] == 2
+    dims = {s: m["streams"][s]["code_dims"] for s in TOKEN_ORDER}
+    assert len(set(dims.values())) == 1 and dims["speaker_body"] > 1
+    assert m["codebook_sizes"] == dict.fromkeys(TOKEN_ORDER, LEVELS)
+    assert model.chain.vector and model.chain.code_dims == dims["speaker_body"]
+    assert model.chain.widths == (dims["speaker_body"] * LEVELS,) * len(TOKEN_ORDER)
+    assert model.decoder_reach == dict.fromkeys(TOKEN_ORDER, 2)  # own step and a neighbour
+
+
+def test_loader_refuses_a_transformer_that_reads_other_codes(fsq_model, tmp_path):
+    bad = tmp_path / "model"
+    shutil.copytree(fsq_model / "model", bad)
+    m = json.loads((bad / "manifest.json").read_text())
+    del m["transformer"]["code_dims"]  # as if trained on one code a step
+    (bad / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ModelDirError, match="the transformer reads 1 number"):
+        load_model(bad)
+
+
+def test_runtime_sampler_reproduces_the_torch_reference(model, fsq_model, conversation_wav):
+    """The numpy/onnxruntime chain draws the same vector codes as the torch reference
+    (greedy), and teacher-forced logits through the cache equal the full forward pass."""
+    from dyadbot.training.sampling import SamplingConfig, run_schedule
+    from dyadbot.training.train_transformer import load_transformer
+
+    ref, _ = load_transformer(fsq_model / "transformer")
+    x = normalise(model, person_features(load_conversation(conversation_wav), model))
+    steps = model.chain.block_steps
+    feats = x[:1, : 4 * steps]
+    style = model.run("style_encoder", {"mel": feats[:, :, model.mel_columns]})[0]
+    cond = model.run("audio_encoder", {"features": feats[:, :, model.cond_columns],
+                                        "style": style, "speaker_id": np.zeros(1, np.int64),
+                                        "listener_id": np.zeros(1, np.int64)})[0]
+    want, logits = run_schedule(ref, torch.from_numpy(cond), cfg=SamplingConfig(temperature=0))
+    assert want.shape == (1, steps, len(TOKEN_ORDER), model.chain.code_dims)
+    sampler = ChainSampler(model, SamplingSettings(0.0, 0, 0), overlap=2)
+    got = np.stack([sampler.step(cond[0, t]) for t in range(steps)])
+    assert np.array_equal(got, want[0].numpy())
+    with torch.no_grad():
+        full = ref.logits(want, torch.from_numpy(cond))
+    for s, lg in full.items():
+        assert torch.allclose(lg, logits[s], atol=1e-4)
+
+
+def test_generation_is_seeded_moves_and_swaps_roles(model, conversation_wav):
+    conv = load_conversation(conversation_wav)
+    a = generate(model, conv, GenerationSettings(SamplingSettings(1.0, 0, 3)))
+    b = generate(model, conv, GenerationSettings(SamplingSettings(1.0, 0, 3)))
+    c = generate(model, conv, GenerationSettings(SamplingSettings(1.0, 0, 4)))
+    assert np.array_equal(a.poses, b.poses) and np.array_equal(a.expressions, b.expressions)
+    assert not np.array_equal(a.poses, c.poses)
+    assert np.isfinite(a.poses).all() and a.poses.shape[1] == a.speaking.shape[1]
+    assert np.std(a.poses, axis=1).max() > 1e-3  # it moves
+    assert a.speaking[0].any() and a.speaking[1].any()  # both speak: the roles swap
+
+
+def test_style_guidance_runs_on_vector_codes(model, conversation_wav):
+    conv = load_conversation(conversation_wav)
+    plain = generate(model, conv, GenerationSettings(SamplingSettings(1.0, 0, 0)))
+    style = style_vector(model, conversation_wav)
+    guided = generate(model, conv, GenerationSettings(SamplingSettings(1.0, 0, 0), style=style,
+                                                      style_guidance=3.0))
+    assert guided.poses.shape == plain.poses.shape and np.isfinite(guided.poses).all()
+    assert not np.array_equal(guided.poses, plain.poses)
+
+
+def test_draw_rows_follows_the_one_code_rule_per_row():
+    rng = np.random.default_rng(0)
+    logits = rng.normal(size=(6, LEVELS)) * 3
+    assert np.array_equal(draw_rows(logits, True, 1.0, 0, rng), logits.argmax(axis=1))
+    assert np.array_equal(draw_rows(logits, False, 1.0, 1, rng), logits.argmax(axis=1))
+    # one uniform per row in row order: the same draws as draw_with row by row
+    a, b = np.random.default_rng(5), np.random.default_rng(5)
+    rows = draw_rows(logits, False, 0.7, 3, a)
+    assert rows.tolist() == [draw_with(r, False, 0.7, 3, b) for r in logits]
+    # top-k 2 never picks outside each row's two likeliest levels
+    top2 = np.argsort(logits, axis=1)[:, -2:]
+    picks = np.stack([draw_rows(logits, False, 1.0, 2, rng) for _ in range(200)])
+    assert all(set(picks[:, i]) <= set(top2[i]) for i in range(6))
+
+
+def test_transformer_refuses_tokenizers_that_quantise_differently(fsq_model, tiny_model):
+    """All five streams FSQ of one size, or all codebooks: a mix is refused in one line."""
+    from dyadbot.errors import InputError
+    from dyadbot.training.train_transformer import load_vqs
+
+    paths = {s: tiny_model / s for s in TOKEN_ORDER}
+    paths["speaker_body"] = fsq_model / "speaker_body"
+    with pytest.raises(InputError, match="must quantise alike.*speaker_body: FSQ"):
+        load_vqs(paths)
