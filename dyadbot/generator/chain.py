@@ -12,7 +12,9 @@ caches: once with the edited conditioning and once with the conversation's own, 
 drawn from own + g · (edited − own) logits (classifier-free guidance, on the style input).
 
 With vector codes (FSQ tokenizers, decision 26) a stream's code at a step is D level indices:
-a slot feeds its D numbers as one token, and each number is drawn from its own L logits.
+a slot feeds its D numbers as one token, and each number is drawn from its own L logits,
+plus — where the model has one — its transition prior's logits given the stream's previous
+code (the conversation's previous step; BOS where there is none).
 """
 
 from __future__ import annotations
@@ -56,6 +58,7 @@ class ChainSampler:
         self.codes = np.zeros((s, N_STREAMS, *shape), np.int64)  # codes of the steps in the cache
         self.cond = np.zeros((s, self.branches, self.spec.d_model), np.float32)
         self.n = 0
+        self.previous: np.ndarray | None = None  # the codes of the step before the next one
         self.groups = [call_groups(st) for st in self.spec.stages]
         # the cache's input and output names per stage: stacked (L, 1, H, P, hd) or one
         # (1, H, P, hd) tensor per layer (dyadbot.modelformat.step_cache)
@@ -128,9 +131,11 @@ class ChainSampler:
         self.caches = self._empty_caches()
         self.n = 0
         if codes is None or len(codes) == 0:
+            self.previous = None
             return
         h = len(codes)
         self.codes[:h] = codes
+        self.previous = np.array(codes[-1], np.int64)
         self.cond[:h] = np.asarray(cond, np.float32).reshape(h, self.branches, -1)
         per_branch = self.cond[:h].transpose(1, 0, 2)  # (B, H, d)
         for i, st in enumerate(self.spec.stages):
@@ -143,8 +148,9 @@ class ChainSampler:
         """Sample the next step's (5,) codes (TOKEN_ORDER; (5, D) vector codes) given its
         (d,) conditioning, or (B, d): one row per branch."""
         if self.n == self.spec.block_steps:
-            keep = self.n - self.overlap
+            keep, previous = self.n - self.overlap, self.previous
             self.reset(self.codes[keep:].copy(), self.cond[keep:].copy())
+            self.previous = previous  # the step before is the same however the cache is cut
         t = self.n
         samp, rng = self.sampling, self.rng
         greedy, temperature, top_k = samp.greedy, samp.temperature, samp.top_k
@@ -153,6 +159,7 @@ class ChainSampler:
         current = [None if vector else -1] * N_STREAMS
         cond = np.asarray(cond, np.float32).reshape(self.branches, -1)
         row = np.ascontiguousarray(cond[:, None])  # (B, 1, d)
+        prior = self._prior()
         for i, st in enumerate(self.spec.stages):
             for group, draws in self.plans[i]:
                 toks = [self._token(st, k, previous, current) for k in group]
@@ -161,11 +168,23 @@ class ChainSampler:
                                     row if n == 1 else np.repeat(row, n, axis=1))
                 for j, x, cols in draws:
                     if vector:
-                        current[x] = draw_rows(logits[j, cols].reshape(self.spec.code_dims, -1),
-                                               greedy, temperature, top_k, rng)
+                        rows = logits[j, cols].reshape(self.spec.code_dims, -1)
+                        if prior is not None:
+                            rows = rows + prior[x]
+                        current[x] = draw_rows(rows, greedy, temperature, top_k, rng)
                     else:
                         current[x] = draw_with(logits[j, cols], greedy, temperature, top_k, rng)
         codes = np.asarray(current, np.int64)
         self.codes[t], self.cond[t] = codes, cond
+        self.previous = codes
         self.n += 1
         return codes
+
+    def _prior(self) -> np.ndarray | None:
+        """(5, D, L) transition logits given the previous step's codes, or None."""
+        graph = self.spec.prior_graph
+        if graph is None:
+            return None
+        prev = (np.full((N_STREAMS, self.spec.code_dims), self.spec.bos_id, np.int64)
+                if self.previous is None else self.previous)
+        return self.model.run(graph, {"previous": prev[None]})[0][0]

@@ -71,6 +71,7 @@ class ChainSpec:
     style_dim: int
     identities: tuple[str, ...]
     code_dims: int = 1  # numbers per code: 1, or D for FSQ vector codes (decision 26)
+    prior_graph: str | None = None  # vector codes: the transition-prior graph, if any
 
     @property
     def vector(self) -> bool:
@@ -228,6 +229,8 @@ def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel
     caches: dict[str, tuple[list[str], list[str]]] = {}
     for st in chain.stages:
         expect[st.graph] = lambda sess, graph=st.graph: _step_io(chain, sess, graph, caches)
+    if chain.prior_graph:
+        expect[chain.prior_graph] = ({"previous": chain.code_dims}, {"logits": None})
     sessions = {}
     for name, io in expect.items():
         info = m.graphs.get(name)
@@ -279,7 +282,8 @@ def _chain_spec(t: dict) -> ChainSpec:
         int(t["bos_id"]), int(t["vocab_size"]), int(t["block_steps"]), int(cfg["d_model"]),
         int(cache["n_layers"]), int(cache["n_heads"]), int(cache["head_dim"]), tuple(stages),
         int(t["lookahead_frames"]), int(t["audio_receptive_field_frames"]), style_ctx,
-        int(cond["style_dim"]), tuple(t.get("identities") or ()), int(t.get("code_dims", 1)))
+        int(cond["style_dim"]), tuple(t.get("identities") or ()), int(t.get("code_dims", 1)),
+        t["graphs"].get("prior"))
 
 
 def _session(path: Path, threads: int, fixed_dims: dict[str, int] | None = None):

@@ -26,6 +26,7 @@ from dyadbot.training.transformer import ChainGenerator, ChainTransformer
 
 OPSET = 17
 STYLE_FILE, AUDIO_FILE = "style_encoder.onnx", "audio_encoder.onnx"
+PRIOR_FILE = "code_prior.onnx"  # vector-code models with a transition prior (decision 26)
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,7 @@ class ExportedGenerator:
     style: Path
     audio: Path
     steps: tuple[Path, ...]
+    prior: Path | None = None
 
 
 class _Step(nn.Module):
@@ -44,6 +46,22 @@ class _Step(nn.Module):
 
     def forward(self, tokens, position, cond, past_keys, past_values):
         return self.net.step(tokens, position, cond, past_keys, past_values)
+
+
+class _Prior(nn.Module):
+    def __init__(self, model: ChainGenerator):
+        super().__init__()
+        self.model = model
+
+    def forward(self, previous):
+        return self.model.prior_logits(previous)
+
+
+def export_prior(model: ChainGenerator, path: Path) -> Path:
+    c = model.cfg
+    previous = torch.zeros(1, len(TOKEN_ORDER), c.code_dims, dtype=torch.long)
+    return _export(_Prior(model), (previous,), path, ["previous"], ["logits"],
+                   {"previous": {0: "batch"}, "logits": {0: "batch"}})
 
 
 def step_file(model: ChainGenerator, stage: int) -> str:
@@ -119,10 +137,11 @@ def export_generator(model: ChainGenerator, out_dir: Path, quantize: bool = Fals
         export_style_encoder(model, out_dir / STYLE_FILE),
         export_audio_encoder(model, out_dir / AUDIO_FILE),
         tuple(export_step(net, out_dir / step_file(model, i))
-              for i, net in enumerate(model.stages)))
+              for i, net in enumerate(model.stages)),
+        export_prior(model, out_dir / PRIOR_FILE) if model.cfg.code_prior else None)
     if quantize:
         for p in (files.style, files.audio, *files.steps):
-            quantize_int8(p)
+            quantize_int8(p)  # the prior is a table lookup: nothing to quantise
     return files
 
 
@@ -145,7 +164,8 @@ def manifest_entry(model: ChainGenerator) -> dict:
         "style_window_steps": cond.style_window_steps,
         "n_identities": cond.n_identities,
         "cache": {"n_layers": cfg.n_layers, "n_heads": cfg.n_heads, "head_dim": cfg.head_dim},
-        "graphs": {"style": STYLE_FILE, "audio": AUDIO_FILE},
+        "graphs": {"style": STYLE_FILE, "audio": AUDIO_FILE,
+                   **({"prior": PRIOR_FILE} if cfg.code_prior else {})},
         "stages": [{"graph": step_file(model, i), "layout": net.layout.to_dict()}
                    for i, net in enumerate(model.stages)],
     }
@@ -173,6 +193,9 @@ def _parity_inputs(model: ChainGenerator, seed: int = 0) -> dict[str, dict[str, 
             "position": np.array(6, np.int64),
             "cond": rng.normal(size=(2, 3, c.d_model)).astype(np.float32),
             "past_keys": past[0], "past_values": past[1]}
+    if c.code_prior:
+        out["code_prior"] = {"previous": rng.integers(0, c.bos_id + 1, size=(2, len(TOKEN_ORDER),
+                                                                             c.code_dims)).astype(np.int64)}
     return out
 
 
@@ -210,9 +233,18 @@ def export(ckpt, out_dir: Path):
                        + (f" of {c.code_dims} x {c.bos_id} (number, level)" if c.vector else ""),
              "present_keys": cache.replace("past", "past+n"),
              "present_values": cache.replace("past", "past+n")}))
+    if files.prior is not None:
+        levels = c.bos_id
+        infos.append(GraphInfo(
+            "code_prior", files.prior.name,
+            {"previous": f"(batch, {len(TOKEN_ORDER)}, {c.code_dims}) int64: each stream's "
+                         f"previous-step levels, {levels} = none (BOS)"},
+            {"logits": f"(batch, {len(TOKEN_ORDER)}, {c.code_dims}, {levels}) float32: added "
+                       "to each number's logits"}))
     modules = {"style_encoder": model.style_encoder, "audio_encoder": model.conditioner,
                **{Path(step_file(model, i)).stem: _Step(net)
-                  for i, net in enumerate(model.stages)}}
+                  for i, net in enumerate(model.stages)},
+               **({"code_prior": _Prior(model)} if files.prior is not None else {})}
     inputs = _parity_inputs(model)
 
     def check(folder: Path) -> dict[str, float]:
@@ -225,7 +257,8 @@ def export(ckpt, out_dir: Path):
                                f"{PARITY_TOL:g}); this is a bug in the export")
         next(g for g in infos if g.name == name).parity_max_abs = err
     section = {"transformer": {**manifest_entry(model),
-                               "graphs": {"style": "style_encoder", "audio": "audio_encoder"},
+                               "graphs": {"style": "style_encoder", "audio": "audio_encoder",
+                                          **({"prior": "code_prior"} if files.prior else {})},
                                "features": ckpt.meta.get("features"),
                                "identities": ckpt.meta.get("identities")}}
     for st in section["transformer"]["stages"]:

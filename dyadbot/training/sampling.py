@@ -70,6 +70,10 @@ def run_schedule(model: ChainGenerator, cond: torch.Tensor, codes: torch.Tensor 
     caches = [net.empty_cache(b) for net in model.stages]
     logits: dict[int, list[torch.Tensor]] = {}
     for t in range(t_steps):
+        prior = None
+        if c.code_prior:  # the transition logits from the previous step's codes (or BOS)
+            prev = out[:, t - 1] if t else torch.full_like(out[:, 0], c.bos_id)
+            prior = model.prior_logits(prev)
         for i, net in enumerate(model.stages):
             pk, pv = caches[i]
             for k, slot in enumerate(net.layout.slots):
@@ -80,6 +84,8 @@ def run_schedule(model: ChainGenerator, cond: torch.Tensor, codes: torch.Tensor 
                     row = lg[:, 0, off:off + size]
                     if c.vector:
                         row = row.reshape(b, c.code_dims, -1)
+                    if prior is not None:
+                        row = row + prior[:, s]
                     logits.setdefault(s, []).append(row)
                     if s not in forced:
                         out[:, t, s] = draw(row, cfg, gen)

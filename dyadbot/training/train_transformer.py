@@ -302,6 +302,7 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
     n_mels = int(content_columns(stats, ["mel"]).size)
     mcfg = chain_config(cfg, feature_dim, len(ids) - 1, max(levels.values()), n_mels)
     mcfg = ChainConfig.from_dict({**mcfg.to_dict(), "code_dims": code_dims,
+                                  "code_prior": code_dims > 1,
                                   "codebook_sizes": [levels[s] for s in TOKEN_ORDER]})
     args = (stats, cfg.transformer.features, ids, cfg.n_expr, mcfg.block_steps, windows.pop(),
             cfg.transformer.voice_normalise)

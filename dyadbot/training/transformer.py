@@ -160,6 +160,7 @@ class ChainConfig:
     condition: ConditionConfig = field(default_factory=ConditionConfig)
     absent_token: bool = False  # an input id for streams a training window lacks
     code_dims: int = 1  # numbers per code: 1 = one code a step; D > 1 = FSQ vector codes
+    code_prior: bool = False  # vector codes: add a learned per-number transition table
 
     def __post_init__(self) -> None:
         if self.d_model % self.n_heads:
@@ -172,6 +173,8 @@ class ChainConfig:
                              f"(order {', '.join(TOKEN_ORDER)})")
         if self.code_dims < 1:
             raise InputError(f"transformer code_dims must be >= 1, got {self.code_dims}")
+        if self.code_prior and not self.vector:
+            raise InputError("transformer code_prior needs vector codes (code_dims > 1)")
         if self.vector and len(set(self.codebook_sizes)) != 1:
             raise InputError("vector codes (code_dims > 1) need one level count for every "
                              f"stream, got {self.codebook_sizes}")
@@ -232,6 +235,8 @@ class ChainConfig:
             del out["absent_token"]
         if not self.vector:
             del out["code_dims"]
+        if not self.code_prior:
+            del out["code_prior"]
         return out
 
     @classmethod
@@ -412,6 +417,19 @@ class ChainGenerator(nn.Module):
         self.style_encoder = StyleEncoder(cfg.condition)
         self.conditioner = Conditioner(cfg.condition, cfg.d_model, cfg.dropout)
         self.stages = nn.ModuleList(ChainTransformer(cfg, lay) for lay in layouts_for(cfg.variant))
+        if cfg.code_prior:
+            # (stream, number, previous level or BOS, level): logits added to each number's,
+            # the first-order Markov part of the codes that the transformer need not learn
+            levels = cfg.codebook_sizes[0]
+            self.prior = nn.Parameter(torch.zeros(N_STREAMS, cfg.code_dims, levels + 1, levels))
+
+    def prior_logits(self, previous: torch.Tensor) -> torch.Tensor:
+        """(..., 5, D) previous-step level indices (BOS id where none) → (..., 5, D, L)
+        transition logits of `code_prior`."""
+        c = self.cfg
+        streams = torch.arange(N_STREAMS, device=previous.device)[:, None]
+        numbers = torch.arange(c.code_dims, device=previous.device)[None, :]
+        return self.prior[streams, numbers, previous]
 
     def condition(self, features: torch.Tensor, speaker_id: torch.Tensor,
                   listener_id: torch.Tensor, mel: torch.Tensor | None = None) -> torch.Tensor:
@@ -428,6 +446,10 @@ class ChainGenerator(nn.Module):
         for net in self.stages:
             c = cond.repeat_interleave(net.layout.n_slots, dim=1)
             out.update(net.stream_logits(net(net.content_ids(codes, present), c)))
+        if self.cfg.code_prior:
+            bos = torch.full_like(codes[:, :1], self.cfg.bos_id)
+            prior = self.prior_logits(torch.cat([bos, codes[:, :-1]], dim=1))  # (B,T,5,D,L)
+            out = {s: lg + prior[:, :, s] for s, lg in out.items()}
         return out
 
     def forward(self, codes: torch.Tensor, features: torch.Tensor, speaker_id: torch.Tensor,
