@@ -48,7 +48,7 @@ from dyadbot.training.encoders import ConditionConfig
 from dyadbot.training.loop import LoopSettings, StepResult, TrainResult, TrainTask, train
 from dyadbot.training.sources import Clip
 from dyadbot.training.train_vqvae import codebook_fingerprint
-from dyadbot.training.transformer import ChainConfig, ChainGenerator, stream_loss
+from dyadbot.training.transformer import N_STREAMS, ChainConfig, ChainGenerator, stream_loss
 
 KIND = "transformer"
 HOP_STEPS = 2
@@ -158,8 +158,35 @@ def token_task(model_cfg: ChainConfig, optim, train_data: Sequence[TokenClip],
         return evaluate_tokens(model, b)
 
     full_meta = {"chain_config": model_cfg.to_dict(), **(meta or {})}
-    return TrainTask(KIND, lambda: ChainGenerator(model_cfg), dataset, step, optim, full_meta,
+    prior = transition_logits(train_data, model_cfg) if model_cfg.code_prior else None
+
+    def build() -> ChainGenerator:
+        model = ChainGenerator(model_cfg)
+        if prior is not None:  # start the prior where counting puts it; training refines it
+            with torch.no_grad():
+                model.prior.copy_(torch.from_numpy(prior))
+        return model
+
+    return TrainTask(KIND, build, dataset, step, optim, full_meta,
                      evaluate)
+
+
+def transition_logits(clips: Sequence[TokenClip], cfg: ChainConfig,
+                      pseudo: float = 0.5) -> np.ndarray:
+    """(5, D, L+1, L) float32 log-probabilities of each number's level given its previous
+    level, counted over the clips' streams that carry real codes (`pseudo` added to every
+    count); the BOS row is each number's level frequency. `code_prior`'s starting point."""
+    levels, d = cfg.codebook_sizes[0], cfg.code_dims
+    counts = np.full((N_STREAMS, d, levels + 1, levels), pseudo)
+    numbers = np.arange(d)
+    for clip in clips:
+        for s in range(N_STREAMS):
+            if not clip.present[s]:
+                continue
+            c = clip.codes[:, s]  # (T, D)
+            np.add.at(counts[s], (numbers[None, :], c[:-1], c[1:]), 1.0)
+            np.add.at(counts[s], (numbers[None, :], levels, c), 1.0)
+    return np.log(counts / counts.sum(axis=-1, keepdims=True)).astype(np.float32)
 
 
 def evaluate_tokens(model: ChainGenerator, batch: Mapping[str, torch.Tensor]) -> dict[str, float]:
