@@ -163,3 +163,25 @@ def test_transformer_refuses_tokenizers_that_quantise_differently(fsq_model, tin
     paths["speaker_body"] = fsq_model / "speaker_body"
     with pytest.raises(InputError, match="must quantise alike.*speaker_body: FSQ"):
         load_vqs(paths)
+
+
+def test_transition_prior_starts_from_counted_transitions():
+    """`code_prior` starts at the training codes' per-number transition log-probabilities:
+    a number that always repeats gets its repeat as the likeliest next level, and a stream
+    a clip lacks is not counted."""
+    from dyadbot.training.train_transformer import TokenClip, transition_logits
+    from dyadbot.training.transformer import ChainConfig
+
+    cfg = ChainConfig(codebook_sizes=(LEVELS,) * 5, code_dims=2, code_prior=True)
+    codes = np.zeros((40, 5, 2), np.int64)
+    codes[:, :, 0] = 3  # number 0 always at level 3
+    codes[:, :, 1] = np.arange(40)[:, None] % 2  # number 1 alternates 0, 1, 0, ...
+    present = (True, True, True, True, False)
+    clip = TokenClip(codes, np.zeros((160, 1), np.float32), np.zeros((160, 1), np.float32),
+                     0, 0, (), present)
+    p = np.exp(transition_logits([clip], cfg))
+    assert p.shape == (5, 2, LEVELS + 1, LEVELS) and np.allclose(p.sum(-1), 1)
+    assert p[0, 0, 3].argmax() == 3 and p[0, 0, 3, 3] > 0.9
+    assert p[0, 1, 0].argmax() == 1 and p[0, 1, 1].argmax() == 0
+    assert p[0, 0, LEVELS].argmax() == 3  # BOS: the level frequencies
+    assert np.allclose(p[4], 1 / LEVELS)  # the absent stream: only the pseudo-counts
