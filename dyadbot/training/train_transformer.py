@@ -330,6 +330,7 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
     mcfg = chain_config(cfg, feature_dim, len(ids) - 1, max(levels.values()), n_mels)
     mcfg = ChainConfig.from_dict({**mcfg.to_dict(), "code_dims": code_dims,
                                   "code_prior": code_dims > 1,
+                                  "code_input": "values" if code_dims > 1 else "levels",
                                   "codebook_sizes": [levels[s] for s in TOKEN_ORDER]})
     args = (stats, cfg.transformer.features, ids, cfg.n_expr, mcfg.block_steps, windows.pop(),
             cfg.transformer.voice_normalise)

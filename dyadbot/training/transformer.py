@@ -161,6 +161,10 @@ class ChainConfig:
     absent_token: bool = False  # an input id for streams a training window lacks
     code_dims: int = 1  # numbers per code: 1 = one code a step; D > 1 = FSQ vector codes
     code_prior: bool = False  # vector codes: add a learned per-number transition table
+    # vector codes' input: "levels" sums one embedding per (stream, number, level);
+    # "values" projects the quantised values in [-1, 1] linearly (per stream), as the
+    # tokenizer's decoder reads them, with one BOS and one absent embedding per stream
+    code_input: str = "levels"
 
     def __post_init__(self) -> None:
         if self.d_model % self.n_heads:
@@ -173,6 +177,9 @@ class ChainConfig:
                              f"(order {', '.join(TOKEN_ORDER)})")
         if self.code_dims < 1:
             raise InputError(f"transformer code_dims must be >= 1, got {self.code_dims}")
+        if self.code_input not in ("levels", "values"):
+            raise InputError(f"transformer code_input must be 'levels' or 'values', got "
+                             f"{self.code_input!r}")
         if self.code_prior and not self.vector:
             raise InputError("transformer code_prior needs vector codes (code_dims > 1)")
         if self.vector and len(set(self.codebook_sizes)) != 1:
@@ -221,6 +228,8 @@ class ChainConfig:
     def n_input_ids(self) -> int:
         """Rows of the token embedding: the vocabulary, BOS and (maybe) the absent id; with
         vector codes L + 2 ids for each number of each stream."""
+        if self.vector and self.code_input == "values":
+            return 2 * N_STREAMS  # BOS and absent of each stream
         if self.vector:
             return N_STREAMS * self.code_dims * (self.codebook_sizes[0] + 2)
         return self.vocab_size + 1 + int(self.absent_token)
@@ -237,6 +246,8 @@ class ChainConfig:
             del out["code_dims"]
         if not self.code_prior:
             del out["code_prior"]
+        if self.code_input == "levels":
+            del out["code_input"]
         return out
 
     @classmethod
@@ -304,9 +315,14 @@ class ChainTransformer(nn.Module):
         self.register_buffer("same_tab", torch.tensor(layout.same_step).flatten(), False)
         self.register_buffer("past_tab", torch.tensor(layout.past_step).flatten(), False)
         self.apply(_init)
-        if cfg.vector:  # vector codes: slot k's numbers index stream content(k)'s rows
+        stream = torch.tensor([sl.content for sl in layout.slots])
+        if cfg.vector and cfg.code_input == "values":
+            # slot k's values through stream content(k)'s projection; BOS / absent rows
+            self.register_buffer("slot_stream", stream, False)
+            self.value_in = nn.Parameter(torch.randn(N_STREAMS, cfg.code_dims, cfg.d_model)
+                                         * (0.02 / math.sqrt(cfg.code_dims)))
+        elif cfg.vector:  # vector codes: slot k's numbers index stream content(k)'s rows
             levels, dims = cfg.codebook_sizes[0] + 2, cfg.code_dims
-            stream = torch.tensor([sl.content for sl in layout.slots])
             base = (stream[:, None] * dims + torch.arange(dims)) * levels  # (n_slots, D)
             self.register_buffer("input_base", base, False)
             # D embeddings are summed: scale them so the sum starts as one embedding would
@@ -345,8 +361,12 @@ class ChainTransformer(nn.Module):
         n, past = tokens.shape[1], past_keys.shape[3]
         pos = position + torch.arange(n, device=tokens.device)
         s = self.layout.n_slots
-        emb = (self.tok(tokens + self.input_base[pos % s]).sum(dim=2) if self.cfg.vector
-               else self.tok(tokens))
+        if self.cfg.vector and self.cfg.code_input == "values":
+            emb = self._values_in(tokens, pos % s)
+        elif self.cfg.vector:
+            emb = self.tok(tokens + self.input_base[pos % s]).sum(dim=2)
+        else:
+            emb = self.tok(tokens)
         x = emb + self.slot(pos % s) + self.step_pos(pos // s) + cond
         x = self.drop(x)
         bias = self.attention_bias(position, n, past)
@@ -357,6 +377,20 @@ class ChainTransformer(nn.Module):
             values.append(v)
         logits = self.head(self.ln_f(x))
         return logits, torch.stack(keys), torch.stack(values)
+
+    def _values_in(self, tokens: torch.Tensor, slots: torch.Tensor) -> torch.Tensor:
+        """(B, n, D) level ids at slots (n,) → (B, n, d): the values' projection, or the
+        stream's BOS / absent embedding where the token is one (all its numbers are)."""
+        c = self.cfg
+        levels = c.codebook_sizes[0]
+        half = (levels - 1) / 2
+        stream = self.slot_stream[slots]  # (n,)
+        special = tokens[..., 0] >= levels  # (B, n): BOS or absent
+        values = torch.where(tokens < levels, (tokens.to(self.value_in.dtype) - half) / half,
+                             torch.zeros((), dtype=self.value_in.dtype))
+        proj = (values.unsqueeze(-2) @ self.value_in[stream]).squeeze(-2)  # (B, n, d)
+        row = stream * 2 + (tokens[..., 0] - levels).clamp(0, 1)  # BOS: 2s, absent: 2s + 1
+        return torch.where(special.unsqueeze(-1), self.tok(row), proj)
 
     def forward(self, tokens: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
         """Full pass over positions 0..L-1: (B,L) ids ((B,L,D) with vector codes), (B,L,d)
