@@ -39,8 +39,10 @@ def conversation(seconds: float, parts: list[tuple[int, float, float]], seed: in
 
 def fast_live(**kw) -> LiveOptions:
     # fault_after_s: the emulators are threads of the test process; a busy CI machine can
-    # starve them for longer than the 0.15 s default that real buses get
-    play = PlayOptions(settings=StreamSettings(min_move_s=0.3, settle_s=0.2, fault_after_s=0.6),
+    # starve them for longer than the 0.15 s default that real buses get (0.6 s was once
+    # not enough on a fresh CI machine, in the starved-generator test). No live test waits
+    # for a read timeout to fault: the bus-fault test's servo reports an overload.
+    play = PlayOptions(settings=StreamSettings(min_move_s=0.3, settle_s=0.2, fault_after_s=2.0),
                        status=False,
                        handle_signals=False, timeout_ms=3.0)
     kw.setdefault("note", lambda message: None)
