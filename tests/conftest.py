@@ -35,10 +35,11 @@ def view_run_folder(tmp_path_factory) -> Path:
     return make_run_folder(tmp_path_factory.mktemp("view") / "run")
 
 
-@pytest.fixture(scope="session")
-def tiny_model(tmp_path_factory):
-    """VQ-VAEs, face regressor and transformer (tiny preset, a few steps) → exported folder."""
-    torch = pytest.importorskip("torch")
+def build_tiny_model(root: Path, overrides: tuple[str, ...] = ()) -> Path:
+    """VQ-VAEs, face regressor and transformer (tiny preset, a few steps, plus `overrides`)
+    trained on toy clips into `root`, exported to root/model; returns `root`."""
+    import torch
+
     from dyadbot.modelformat.parts import TOKEN_ORDER
     from dyadbot.training.config import load_config
     from dyadbot.training.export import export_model_dir
@@ -49,14 +50,20 @@ def tiny_model(tmp_path_factory):
     from dyadbot.training.train_vqvae import vqvae_task
 
     torch.set_num_threads(1)
-    root = tmp_path_factory.mktemp("tiny_model")
     clips = toy_clips(3, 6.0, seed=5, audio=True)
     cfg = load_config("tiny", ["vq.optim.steps=30", "face.optim.steps=20",
                                "transformer.optim.steps=20", "transformer.block_size=40",
-                               "log_every=10", "val_every=30", "ckpt_every=30"])
+                               "log_every=10", "val_every=30", "ckpt_every=30", *overrides])
     settings = LoopSettings.of(cfg, progress=False)
     runs = {s: train(vqvae_task(cfg, clips, s), root / s, settings).run_dir for s in TOKEN_ORDER}
     face = train(face_task(cfg, clips), root / "face", settings).run_dir
     run(cfg, clips, root / "transformer", settings, vq_paths=runs)
     export_model_dir([*runs.values(), face, root / "transformer"], root / "model")
     return root
+
+
+@pytest.fixture(scope="session")
+def tiny_model(tmp_path_factory):
+    """VQ-VAEs, face regressor and transformer (tiny preset, a few steps) → exported folder."""
+    pytest.importorskip("torch")
+    return build_tiny_model(tmp_path_factory.mktemp("tiny_model"))

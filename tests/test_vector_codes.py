@@ -35,27 +35,10 @@ LEVELS = 5
 def fsq_model(tmp_path_factory):
     """The tiny preset with window-linear FSQ tokenizers (5 levels) for all five streams,
     a few steps each → exported folder."""
-    from dyadbot.training.config import load_config
-    from dyadbot.training.export import export_model_dir
-    from dyadbot.training.loop import LoopSettings, train
-    from dyadbot.training.toy import toy_clips
-    from dyadbot.training.train_face import face_task
-    from dyadbot.training.train_transformer import run
-    from dyadbot.training.train_vqvae import vqvae_task
+    from conftest import build_tiny_model
 
-    torch.set_num_threads(1)
-    root = tmp_path_factory.mktemp("fsq_model")
-    clips = toy_clips(3, 6.0, seed=5, audio=True)
-    cfg = load_config("tiny", ["vq.optim.steps=30", "face.optim.steps=20",
-                               "transformer.optim.steps=20", "transformer.block_size=40",
-                               "log_every=10", "val_every=30", "ckpt_every=30",
-                               "vq.arch=window", "vq.quantizer=fsq", f"vq.fsq_levels={LEVELS}"])
-    settings = LoopSettings.of(cfg, progress=False)
-    runs = {s: train(vqvae_task(cfg, clips, s), root / s, settings).run_dir for s in TOKEN_ORDER}
-    face = train(face_task(cfg, clips), root / "face", settings).run_dir
-    run(cfg, clips, root / "transformer", settings, vq_paths=runs)
-    export_model_dir([*runs.values(), face, root / "transformer"], root / "model")
-    return root
+    return build_tiny_model(tmp_path_factory.mktemp("fsq_model"),
+                            ("vq.arch=window", "vq.quantizer=fsq", f"vq.fsq_levels={LEVELS}"))
 
 
 @pytest.fixture(scope="module")
