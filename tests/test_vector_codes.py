@@ -1,6 +1,7 @@
 """Vector codes (decision 26): FSQ tokenizers give D level indices a step per stream; the
 chain transformer reads and predicts them, the exporter writes format version 2, and the
-onnxruntime generator samples, re-encodes and decodes them."""
+onnxruntime generator samples, re-encodes and decodes them. Their numbers are drawn
+together through a Gaussian copula estimated from the model's errors (decision 27)."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ from dyadbot.generator import (  # noqa: E402
 from dyadbot.generator.chain import ChainSampler  # noqa: E402
 from dyadbot.generator.errors import ModelDirError  # noqa: E402
 from dyadbot.generator.features import normalise, person_features  # noqa: E402
-from dyadbot.generator.sampling import draw_rows, draw_with  # noqa: E402
+from dyadbot.generator.sampling import draw_rows, draw_rows_at, draw_with  # noqa: E402
 from dyadbot.modelformat.parts import TOKEN_ORDER  # noqa: E402
 from dyadbot.training.toy import toy_motion  # noqa: E402
 
@@ -168,3 +169,78 @@ def test_transition_prior_starts_from_counted_transitions():
     assert p[0, 1, 0].argmax() == 1 and p[0, 1, 1].argmax() == 0
     assert p[0, 0, LEVELS].argmax() == 3  # BOS: the level frequencies
     assert np.allclose(p[4], 1 / LEVELS)  # the absent stream: only the pseudo-counts
+
+
+def _correlated_levels(n: int, rho: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 3) levels of three numbers whose latent normals correlate: 0 and 1 by rho, 2
+    with neither; and the (3, LEVELS) probabilities each number's levels have."""
+    from scipy.special import ndtr
+
+    rng = np.random.default_rng(seed)
+    cov = np.array([[1, rho, 0], [rho, 1, 0], [0, 0, 1.0]])
+    z = rng.multivariate_normal(np.zeros(3), cov, size=n)
+    cuts = np.array([-1.2, -0.4, 0.3, 1.0])  # LEVELS - 1 cut points
+    levels = (z[..., None] > cuts).sum(-1)
+    cdf = np.concatenate([ndtr(cuts), [1.0]])
+    p = np.diff(np.concatenate([[0.0], cdf]))
+    return levels, np.tile(p, (3, 1))
+
+
+def test_copula_estimate_finds_numbers_that_move_together():
+    """Under a calibrated model, the normal scores of two numbers whose latent values
+    correlate (0.8) correlate strongly, and a third, independent number does not."""
+    from dyadbot.training.copula import cholesky_factor, normal_scores
+
+    levels, p = _correlated_levels(20000, 0.8, seed=1)
+    logits = torch.from_numpy(np.log(np.broadcast_to(p, (len(levels), 3, LEVELS))).copy())
+    scores = normal_scores(logits, torch.from_numpy(levels), torch.Generator().manual_seed(0))
+    assert abs(float(scores.mean())) < 0.05 and abs(float(scores.std()) - 1) < 0.05
+    factor = cholesky_factor(scores)
+    corr = (factor @ factor.T).numpy()
+    assert np.allclose(np.diag(corr), 1)
+    assert 0.6 < corr[0, 1] < 0.85
+    assert abs(corr[0, 2]) < 0.05 and abs(corr[1, 2]) < 0.05
+
+
+def test_copula_draws_keep_each_numbers_distribution_and_move_them_together():
+    """Drawn at correlated uniforms, every number keeps its model distribution, and two
+    correlated numbers land on matching levels far more often than independent draws do."""
+    from scipy.special import ndtr
+
+    rng = np.random.default_rng(2)
+    logits = rng.normal(size=(2, LEVELS))
+    factor = np.linalg.cholesky(np.array([[1, 0.9], [0.9, 1.0]]))
+    n = 20000
+    together = np.stack([draw_rows_at(logits, False, 1.0, 0, ndtr(factor @ rng.standard_normal(2)))
+                         for _ in range(n)])
+    alone = np.stack([draw_rows(logits, False, 1.0, 0, rng) for _ in range(n)])
+    p = np.exp(logits) / np.exp(logits).sum(1, keepdims=True)
+    for draws in (together, alone):
+        freq = np.stack([np.bincount(draws[:, i], minlength=LEVELS) / n for i in range(2)])
+        assert np.abs(freq - p).max() < 0.015
+    rank = np.corrcoef(together.T)[0, 1]
+    assert rank > 0.6 and abs(np.corrcoef(alone.T)[0, 1]) < 0.05
+    # the same uniforms give the same levels as draw_rows' own (one per row, row order)
+    a, b = np.random.default_rng(7), np.random.default_rng(7)
+    assert np.array_equal(draw_rows(logits, False, 0.8, 3, a),
+                          draw_rows_at(logits, False, 0.8, 3, b.random(2)))
+
+
+def test_exported_copula_is_the_trained_runs_estimate(fsq_model, model):
+    """The trainer estimates the copula at each checkpoint (not the identity it starts
+    from), and the exported graph turns normals into Φ(L z) with the checkpoint's factor."""
+    from scipy.special import ndtr
+
+    from dyadbot.training.train_transformer import load_transformer
+
+    ref, _ = load_transformer(fsq_model / "transformer")
+    factor = ref.copula.double().numpy()  # (5, D, D)
+    assert ref.cfg.code_copula and model.chain.copula_graph == "code_copula"
+    d = model.chain.code_dims
+    assert np.allclose(np.triu(factor, 1), 0)  # lower triangular
+    assert np.allclose((factor ** 2).sum(-1), 1, atol=1e-5)  # rows of a correlation's factor
+    assert not np.allclose(factor, np.eye(d))
+    z = np.random.default_rng(3).standard_normal((1, len(TOKEN_ORDER), d)).astype(np.float32)
+    got = model.run("code_copula", {"normal": z})[0]
+    want = ndtr(np.einsum("sij,bsj->bsi", factor, z.astype(np.float64)))
+    assert np.allclose(got, want, atol=1e-5)

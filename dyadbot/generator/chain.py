@@ -14,7 +14,10 @@ drawn from own + g · (edited − own) logits (classifier-free guidance, on the 
 With vector codes (FSQ tokenizers, decision 26) a stream's code at a step is D level indices:
 a slot feeds its D numbers as one token, and each number is drawn from its own L logits,
 plus — where the model has one — its transition prior's logits given the stream's previous
-code (the conversation's previous step; BOS where there is none).
+code (the conversation's previous step; BOS where there is none). A model with a copula
+(decision 27) draws a step's numbers together: one standard normal per number at the start
+of the step, turned into correlated uniforms by its copula graph, and each number takes the
+level where its cumulative probability passes its uniform.
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from dyadbot.generator.model import GeneratorModel, StageSpec
-from dyadbot.generator.sampling import SamplingSettings, draw_rows, draw_with
+from dyadbot.generator.sampling import SamplingSettings, draw_rows, draw_rows_at, draw_with
 from dyadbot.modelformat.parts import TOKEN_ORDER
 from dyadbot.modelformat.step_cache import STACKED, cache_names
 
@@ -160,6 +163,7 @@ class ChainSampler:
         cond = np.asarray(cond, np.float32).reshape(self.branches, -1)
         row = np.ascontiguousarray(cond[:, None])  # (B, 1, d)
         prior = self._prior()
+        uniform = None if greedy else self._uniforms()
         for i, st in enumerate(self.spec.stages):
             for group, draws in self.plans[i]:
                 toks = [self._token(st, k, previous, current) for k in group]
@@ -171,7 +175,9 @@ class ChainSampler:
                         rows = logits[j, cols].reshape(self.spec.code_dims, -1)
                         if prior is not None:
                             rows = rows + prior[x]
-                        current[x] = draw_rows(rows, greedy, temperature, top_k, rng)
+                        current[x] = (draw_rows(rows, greedy, temperature, top_k, rng)
+                                      if uniform is None else
+                                      draw_rows_at(rows, greedy, temperature, top_k, uniform[x]))
                     else:
                         current[x] = draw_with(logits[j, cols], greedy, temperature, top_k, rng)
         codes = np.asarray(current, np.int64)
@@ -188,3 +194,12 @@ class ChainSampler:
         prev = (np.full((N_STREAMS, self.spec.code_dims), self.spec.bos_id, np.int64)
                 if self.previous is None else self.previous)
         return self.model.run(graph, {"previous": prev[None]})[0][0]
+
+    def _uniforms(self) -> np.ndarray | None:
+        """(5, D) correlated uniforms for this step's numbers from the copula graph, or
+        None (no copula: each number draws its own)."""
+        graph = self.spec.copula_graph
+        if graph is None:
+            return None
+        normal = self.rng.standard_normal((N_STREAMS, self.spec.code_dims)).astype(np.float32)
+        return self.model.run(graph, {"normal": normal[None]})[0][0]

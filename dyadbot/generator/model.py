@@ -72,6 +72,7 @@ class ChainSpec:
     identities: tuple[str, ...]
     code_dims: int = 1  # numbers per code: 1, or D for FSQ vector codes (decision 26)
     prior_graph: str | None = None  # vector codes: the transition-prior graph, if any
+    copula_graph: str | None = None  # vector codes: the copula graph (decision 27), if any
 
     @property
     def vector(self) -> bool:
@@ -231,6 +232,8 @@ def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel
         expect[st.graph] = lambda sess, graph=st.graph: _step_io(chain, sess, graph, caches)
     if chain.prior_graph:
         expect[chain.prior_graph] = ({"previous": chain.code_dims}, {"logits": None})
+    if chain.copula_graph:
+        expect[chain.copula_graph] = ({"normal": chain.code_dims}, {"uniform": chain.code_dims})
     sessions = {}
     for name, io in expect.items():
         info = m.graphs.get(name)
@@ -283,7 +286,7 @@ def _chain_spec(t: dict) -> ChainSpec:
         int(cache["n_layers"]), int(cache["n_heads"]), int(cache["head_dim"]), tuple(stages),
         int(t["lookahead_frames"]), int(t["audio_receptive_field_frames"]), style_ctx,
         int(cond["style_dim"]), tuple(t.get("identities") or ()), int(t.get("code_dims", 1)),
-        t["graphs"].get("prior"))
+        t["graphs"].get("prior"), t["graphs"].get("copula"))
 
 
 def _session(path: Path, threads: int, fixed_dims: dict[str, int] | None = None):

@@ -69,6 +69,15 @@ def draw_rows(logits: np.ndarray, greedy: bool, temperature: float, top_k: int,
     rule applied to each row on its own, with one uniform draw per row in row order."""
     if greedy:
         return np.argmax(logits, axis=1).astype(np.int64)
+    return draw_rows_at(logits, False, temperature, top_k, rng.random(logits.shape[0]))
+
+
+def draw_rows_at(logits: np.ndarray, greedy: bool, temperature: float, top_k: int,
+                 uniform: np.ndarray) -> np.ndarray:
+    """(D, L) logits and (D,) uniforms in (0, 1) → (D,) level indices: `draw_rows`' rule with
+    the uniforms given (the copula's correlated ones, decision 27) instead of drawn."""
+    if greedy:
+        return np.argmax(logits, axis=1).astype(np.int64)
     z = logits.astype(np.float64)
     if temperature != 1.0:
         z /= temperature
@@ -79,5 +88,5 @@ def draw_rows(logits: np.ndarray, greedy: bool, temperature: float, top_k: int,
     z -= z.max(axis=1, keepdims=True)
     np.exp(z, out=z)
     np.cumsum(z, axis=1, out=z)
-    u = rng.random(d) * z[:, -1]
+    u = np.asarray(uniform, np.float64) * z[:, -1]
     return np.minimum((z <= u[:, None]).sum(axis=1), n - 1).astype(np.int64)

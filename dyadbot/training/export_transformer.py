@@ -27,6 +27,7 @@ from dyadbot.training.transformer import ChainGenerator, ChainTransformer
 OPSET = 17
 STYLE_FILE, AUDIO_FILE = "style_encoder.onnx", "audio_encoder.onnx"
 PRIOR_FILE = "code_prior.onnx"  # vector-code models with a transition prior (decision 26)
+COPULA_FILE = "code_copula.onnx"  # vector-code models drawn through a copula (decision 27)
 
 
 @dataclass(frozen=True)
@@ -37,6 +38,7 @@ class ExportedGenerator:
     audio: Path
     steps: tuple[Path, ...]
     prior: Path | None = None
+    copula: Path | None = None
 
 
 class _Step(nn.Module):
@@ -62,6 +64,21 @@ def export_prior(model: ChainGenerator, path: Path) -> Path:
     previous = torch.zeros(1, len(TOKEN_ORDER), c.code_dims, dtype=torch.long)
     return _export(_Prior(model), (previous,), path, ["previous"], ["logits"],
                    {"previous": {0: "batch"}, "logits": {0: "batch"}})
+
+
+class _Copula(nn.Module):
+    def __init__(self, model: ChainGenerator):
+        super().__init__()
+        self.model = model
+
+    def forward(self, normal):
+        return self.model.copula_uniform(normal)
+
+
+def export_copula(model: ChainGenerator, path: Path) -> Path:
+    normal = torch.zeros(1, len(TOKEN_ORDER), model.cfg.code_dims)
+    return _export(_Copula(model), (normal,), path, ["normal"], ["uniform"],
+                   {"normal": {0: "batch"}, "uniform": {0: "batch"}})
 
 
 def step_file(model: ChainGenerator, stage: int) -> str:
@@ -138,10 +155,12 @@ def export_generator(model: ChainGenerator, out_dir: Path, quantize: bool = Fals
         export_audio_encoder(model, out_dir / AUDIO_FILE),
         tuple(export_step(net, out_dir / step_file(model, i))
               for i, net in enumerate(model.stages)),
-        export_prior(model, out_dir / PRIOR_FILE) if model.cfg.code_prior else None)
+        export_prior(model, out_dir / PRIOR_FILE) if model.cfg.code_prior else None,
+        export_copula(model, out_dir / COPULA_FILE) if model.cfg.code_copula else None)
     if quantize:
         for p in (files.style, files.audio, *files.steps):
-            quantize_int8(p)  # the prior is a table lookup: nothing to quantise
+            quantize_int8(p)  # the prior is a table lookup, the copula one small matmul:
+            # both stay float (the copula's uniforms decide levels at their edges)
     return files
 
 
@@ -165,7 +184,8 @@ def manifest_entry(model: ChainGenerator) -> dict:
         "n_identities": cond.n_identities,
         "cache": {"n_layers": cfg.n_layers, "n_heads": cfg.n_heads, "head_dim": cfg.head_dim},
         "graphs": {"style": STYLE_FILE, "audio": AUDIO_FILE,
-                   **({"prior": PRIOR_FILE} if cfg.code_prior else {})},
+                   **({"prior": PRIOR_FILE} if cfg.code_prior else {}),
+                   **({"copula": COPULA_FILE} if cfg.code_copula else {})},
         "stages": [{"graph": step_file(model, i), "layout": net.layout.to_dict()}
                    for i, net in enumerate(model.stages)],
     }
@@ -196,6 +216,9 @@ def _parity_inputs(model: ChainGenerator, seed: int = 0) -> dict[str, dict[str, 
     if c.code_prior:
         out["code_prior"] = {"previous": rng.integers(0, c.bos_id + 1, size=(2, len(TOKEN_ORDER),
                                                                              c.code_dims)).astype(np.int64)}
+    if c.code_copula:
+        out["code_copula"] = {"normal": rng.normal(size=(2, len(TOKEN_ORDER),
+                                                         c.code_dims)).astype(np.float32)}
     return out
 
 
@@ -241,10 +264,19 @@ def export(ckpt, out_dir: Path):
                          f"previous-step levels, {levels} = none (BOS)"},
             {"logits": f"(batch, {len(TOKEN_ORDER)}, {c.code_dims}, {levels}) float32: added "
                        "to each number's logits"}))
+    if files.copula is not None:
+        infos.append(GraphInfo(
+            "code_copula", files.copula.name,
+            {"normal": f"(batch, {len(TOKEN_ORDER)}, {c.code_dims}) float32: independent "
+                       "standard normals, one per number"},
+            {"uniform": f"(batch, {len(TOKEN_ORDER)}, {c.code_dims}) float32: correlated "
+                        "uniforms in (0, 1); each number is drawn where its cumulative "
+                        "probability passes its uniform"}))
     modules = {"style_encoder": model.style_encoder, "audio_encoder": model.conditioner,
                **{Path(step_file(model, i)).stem: _Step(net)
                   for i, net in enumerate(model.stages)},
-               **({"code_prior": _Prior(model)} if files.prior is not None else {})}
+               **({"code_prior": _Prior(model)} if files.prior is not None else {}),
+               **({"code_copula": _Copula(model)} if files.copula is not None else {})}
     inputs = _parity_inputs(model)
 
     def check(folder: Path) -> dict[str, float]:
@@ -258,7 +290,8 @@ def export(ckpt, out_dir: Path):
         next(g for g in infos if g.name == name).parity_max_abs = err
     section = {"transformer": {**manifest_entry(model),
                                "graphs": {"style": "style_encoder", "audio": "audio_encoder",
-                                          **({"prior": "code_prior"} if files.prior else {})},
+                                          **({"prior": "code_prior"} if files.prior else {}),
+                                          **({"copula": "code_copula"} if files.copula else {})},
                                "features": ckpt.meta.get("features"),
                                "identities": ckpt.meta.get("identities")}}
     for st in section["transformer"]["stages"]:

@@ -79,6 +79,10 @@ class TrainTask:
     evaluate     optional (unwrapped model in eval mode, no grad) -> {"val_...": float};
                  runs on rank 0 every `val_every` steps and at the end
     param_groups optional model -> AdamW parameter groups
+    before_checkpoint  optional (unwrapped model) -> None, run on every rank before each
+                 checkpoint: work the checkpoint should hold that is not trained (the
+                 vector-code model's copula, `copula.py`); must be deterministic and leave
+                 the random state alone
     """
 
     kind: str
@@ -89,6 +93,7 @@ class TrainTask:
     meta: dict
     evaluate: Callable[[nn.Module], dict[str, float]] | None = None
     param_groups: Callable[[nn.Module], list] | None = None
+    before_checkpoint: Callable[[nn.Module], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -273,6 +278,9 @@ def train(task: TrainTask, run_dir: Path, settings: LoopSettings, resume: bool =
                 ddp.barrier(env)
             checkpointed = done % settings.ckpt_every == 0 or last
             if checkpointed:
+                if task.before_checkpoint is not None:
+                    with torch.no_grad(), torch.random.fork_rng(devices=[]):
+                        task.before_checkpoint(model)
                 saved = _checkpoint(task, done, model, opt, sched, amp, {**metrics, **val},
                                     run_dir, settings, env) or saved
             bar.update(1)

@@ -39,6 +39,21 @@ def draw(logits: torch.Tensor, cfg: SamplingConfig, gen: torch.Generator) -> tor
     return torch.multinomial(z.softmax(dim=-1), 1, generator=gen)[:, 0]
 
 
+def draw_at(logits: torch.Tensor, cfg: SamplingConfig, uniform: torch.Tensor) -> torch.Tensor:
+    """(B, D, L) logits of vector codes and (B, D) uniforms (the copula's, decision 27) →
+    (B, D) level indices: each number the level where its cumulative probability (after
+    temperature and top-k) passes its uniform."""
+    if cfg.temperature <= 0:
+        return logits.argmax(dim=-1)
+    z = logits.double() / cfg.temperature
+    if 0 < cfg.top_k < z.shape[-1]:
+        kth = z.topk(cfg.top_k, dim=-1).values[..., -1:]
+        z = z.masked_fill(z < kth, float("-inf"))
+    cdf = (z - z.amax(dim=-1, keepdim=True)).exp().cumsum(dim=-1)
+    hit = (cdf <= uniform.double().unsqueeze(-1) * cdf[..., -1:]).sum(dim=-1)
+    return hit.clamp_max(z.shape[-1] - 1)
+
+
 def _content(net: ChainTransformer, codes: torch.Tensor, t: int, k: int) -> torch.Tensor:
     slot = net.layout.slots[k]
     rest = codes.shape[3:]  # () or (D,) with vector codes
@@ -70,7 +85,10 @@ def run_schedule(model: ChainGenerator, cond: torch.Tensor, codes: torch.Tensor 
     caches = [net.empty_cache(b) for net in model.stages]
     logits: dict[int, list[torch.Tensor]] = {}
     for t in range(t_steps):
-        prior = None
+        prior = uniform = None
+        if c.code_copula and cfg.temperature > 0:  # one correlated uniform per number
+            uniform = model.copula_uniform(torch.randn(b, N_STREAMS, c.code_dims,
+                                                       generator=gen))
         if c.code_prior:  # the transition logits from the previous step's codes (or BOS)
             prev = out[:, t - 1] if t else torch.full_like(out[:, 0], c.bos_id)
             prior = model.prior_logits(prev)
@@ -88,6 +106,7 @@ def run_schedule(model: ChainGenerator, cond: torch.Tensor, codes: torch.Tensor 
                         row = row + prior[:, s]
                     logits.setdefault(s, []).append(row)
                     if s not in forced:
-                        out[:, t, s] = draw(row, cfg, gen)
+                        out[:, t, s] = (draw(row, cfg, gen) if uniform is None
+                                        else draw_at(row, cfg, uniform[:, s]))
             caches[i] = (pk, pv)
     return out, {s: torch.stack(v, dim=1) for s, v in logits.items()}

@@ -159,6 +159,14 @@ def token_task(model_cfg: ChainConfig, optim, train_data: Sequence[TokenClip],
 
     full_meta = {"chain_config": model_cfg.to_dict(), **(meta or {})}
     prior = transition_logits(train_data, model_cfg) if model_cfg.code_prior else None
+    refresh = None
+    if model_cfg.code_copula:  # on the validation windows: the errors of unseen data
+        copula_batch = val_batch if val_batch is not None else default_collate(
+            [dataset[i] for i in _spread(len(dataset), MAX_VAL_WINDOWS)])
+
+        def refresh(model) -> None:
+            from dyadbot.training.copula import refresh_copula
+            refresh_copula(model, copula_batch)
 
     def build() -> ChainGenerator:
         model = ChainGenerator(model_cfg)
@@ -168,7 +176,12 @@ def token_task(model_cfg: ChainConfig, optim, train_data: Sequence[TokenClip],
         return model
 
     return TrainTask(KIND, build, dataset, step, optim, full_meta,
-                     evaluate)
+                     evaluate, before_checkpoint=refresh)
+
+
+def _spread(n: int, k: int) -> list[int]:
+    """Up to k indices spread evenly over range(n)."""
+    return sorted({i * n // min(n, k) for i in range(min(n, k))})
 
 
 def transition_logits(clips: Sequence[TokenClip], cfg: ChainConfig,
@@ -330,6 +343,7 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
     mcfg = chain_config(cfg, feature_dim, len(ids) - 1, max(levels.values()), n_mels)
     mcfg = ChainConfig.from_dict({**mcfg.to_dict(), "code_dims": code_dims,
                                   "code_prior": code_dims > 1,
+                                  "code_copula": code_dims > 1,
                                   "code_input": "values" if code_dims > 1 else "levels",
                                   "codebook_sizes": [levels[s] for s in TOKEN_ORDER]})
     args = (stats, cfg.transformer.features, ids, cfg.n_expr, mcfg.block_steps, windows.pop(),

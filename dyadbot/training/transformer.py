@@ -165,6 +165,9 @@ class ChainConfig:
     # "values" projects the quantised values in [-1, 1] linearly (per stream), as the
     # tokenizer's decoder reads them, with one BOS and one absent embedding per stream
     code_input: str = "levels"
+    # vector codes: draw a step's numbers through a Gaussian copula (decision 27) whose
+    # per-stream factor `ChainGenerator.copula` is estimated from the model's own errors
+    code_copula: bool = False
 
     def __post_init__(self) -> None:
         if self.d_model % self.n_heads:
@@ -182,6 +185,8 @@ class ChainConfig:
                              f"{self.code_input!r}")
         if self.code_prior and not self.vector:
             raise InputError("transformer code_prior needs vector codes (code_dims > 1)")
+        if self.code_copula and not self.vector:
+            raise InputError("transformer code_copula needs vector codes (code_dims > 1)")
         if self.vector and len(set(self.codebook_sizes)) != 1:
             raise InputError("vector codes (code_dims > 1) need one level count for every "
                              f"stream, got {self.codebook_sizes}")
@@ -246,6 +251,8 @@ class ChainConfig:
             del out["code_dims"]
         if not self.code_prior:
             del out["code_prior"]
+        if not self.code_copula:
+            del out["code_copula"]
         if self.code_input == "levels":
             del out["code_input"]
         return out
@@ -456,6 +463,19 @@ class ChainGenerator(nn.Module):
             # the first-order Markov part of the codes that the transformer need not learn
             levels = cfg.codebook_sizes[0]
             self.prior = nn.Parameter(torch.zeros(N_STREAMS, cfg.code_dims, levels + 1, levels))
+        if cfg.code_copula:
+            # (stream, D, D) lower Cholesky factor of the numbers' normal-score correlation:
+            # not trained; `dyadbot.training.copula` estimates it at every checkpoint. The
+            # identity (its start) draws every number on its own.
+            eye = torch.eye(cfg.code_dims).expand(N_STREAMS, -1, -1).contiguous()
+            self.register_buffer("copula", eye)
+
+    def copula_uniform(self, normal: torch.Tensor) -> torch.Tensor:
+        """(..., 5, D) independent standard normals → (..., 5, D) uniforms in (0, 1), each
+        stream's correlated by its copula factor: Φ(L z). A number is then drawn as the
+        level where its cumulative probability passes the uniform."""
+        z = (self.copula @ normal.unsqueeze(-1)).squeeze(-1)
+        return 0.5 * (1.0 + torch.erf(z * (1.0 / math.sqrt(2.0))))
 
     def prior_logits(self, previous: torch.Tensor) -> torch.Tensor:
         """(..., 5, D) previous-step level indices (BOS id where none) → (..., 5, D, L)
