@@ -226,3 +226,28 @@ def test_tiny_model_learns_the_audio_and_chain_rules(tmp_path):
     assert val["val_ce_speaker_body"] < 0.3, val  # needs the audio
     assert val["val_ce_listener_body"] < 0.3, val  # needs the same-step speaker hands
     assert (tmp_path / "run" / "loss.png").is_file()
+
+
+def test_token_noise_replaces_whole_input_tokens_with_codes_of_their_stream():
+    """`transformer.token_noise` corrupts the inputs only: about p of the tokens become
+    random codes within their stream's codebook (a vector code all at once), the rest stay."""
+    from dyadbot.errors import InputError
+    from dyadbot.training.config import load_config
+    from dyadbot.training.train_transformer import noisy_inputs
+
+    sizes = (7, 6, 5, 6, 7)
+    torch.manual_seed(0)
+    codes = torch.stack([torch.randint(0, k, (64, 50)) for k in sizes], dim=-1)
+    assert torch.equal(noisy_inputs(codes, sizes, 0.0), codes)
+    noisy = noisy_inputs(codes, sizes, 0.4)
+    for s, k in enumerate(sizes):
+        assert int(noisy[..., s].min()) >= 0 and int(noisy[..., s].max()) < k
+        changed = float((noisy[..., s] != codes[..., s]).float().mean())
+        assert abs(changed - 0.4 * (1 - 1 / k)) < 0.03  # a random code may equal the true one
+    vec = torch.randint(0, 5, (32, 40, 5, 16))
+    out = noisy_inputs(vec, (5,) * 5, 0.5)
+    same = (out == vec).all(dim=-1)
+    assert 0.4 < float(same.float().mean()) < 0.6  # a hit token is redrawn whole
+    assert float((out == vec)[~same].float().mean()) < 0.35  # its numbers: random levels
+    with pytest.raises(InputError, match="token_noise must be in"):
+        load_config("tiny", ["transformer.token_noise=1.0"])

@@ -160,6 +160,11 @@ class TransformerConfig:
     # generator moves every voice it hears (dyadbot.audio.voice, decision 22); off: the
     # voices as recorded, as every shipped model was trained
     voice_normalise: bool = False
+    # probability that each input token (a stream's code at a step, as the model reads it)
+    # is replaced by a random code of its stream in training; the targets stay the true
+    # codes. Makes the model lean on the audio rather than copy its own history (0: off,
+    # as every shipped model was trained)
+    token_noise: float = 0.0
     optim: OptimConfig = field(default_factory=lambda: OptimConfig(steps=1500, lr=3e-4,
                                                                   weight_decay=0.01, warmup=100))
 
@@ -171,6 +176,7 @@ class TransformerConfig:
         _require(self.d_model % self.n_heads == 0,
                  f"transformer.d_model ({self.d_model}) must be divisible by n_heads ({self.n_heads})")
         _require(0 <= self.dropout < 1, "transformer.dropout must be in [0, 1)")
+        _require(0 <= self.token_noise < 1, "transformer.token_noise must be in [0, 1)")
         _require(self.audio_lookahead >= -16, "transformer.audio_lookahead must be >= -16")
         _features(self.features, "transformer.features")
         self.optim.check("transformer.optim")

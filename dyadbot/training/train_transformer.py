@@ -124,10 +124,13 @@ class TokenWindows(Dataset):
 
 
 def token_task(model_cfg: ChainConfig, optim, train_data: Sequence[TokenClip],
-               val_data: Sequence[TokenClip] = (), meta: Mapping | None = None) -> TrainTask:
+               val_data: Sequence[TokenClip] = (), meta: Mapping | None = None,
+               token_noise: float = 0.0) -> TrainTask:
     """The TrainTask of the chain transformer on ready-made token clips.
 
-    Token clips that lack streams need a model with `absent_token`.
+    Token clips that lack streams need a model with `absent_token`. With `token_noise` p,
+    each input token of a training batch is a random code of its stream with probability
+    p (`noisy_inputs`); the loss still scores the true codes.
     """
     if not model_cfg.absent_token and not all(c.complete for c in [*train_data, *val_data]):
         raise InputError("some token clips lack streams; the chain model needs "
@@ -141,7 +144,9 @@ def token_task(model_cfg: ChainConfig, optim, train_data: Sequence[TokenClip],
 
     def step(model, batch) -> StepResult:
         present = batch["present"]
-        logits = model(batch["codes"], batch["features"], batch["speaker_id"],
+        inputs = (noisy_inputs(batch["codes"], model_cfg.codebook_sizes, token_noise)
+                  if token_noise > 0 else batch["codes"])
+        logits = model(inputs, batch["features"], batch["speaker_id"],
                        batch["listener_id"], batch["mel"], present)  # through DDP, if any
         loss, metrics = stream_loss(logits, batch["codes"], present)
         if bool(present.all()):
@@ -177,6 +182,21 @@ def token_task(model_cfg: ChainConfig, optim, train_data: Sequence[TokenClip],
 
     return TrainTask(KIND, build, dataset, step, optim, full_meta,
                      evaluate, before_checkpoint=refresh)
+
+
+def noisy_inputs(codes: torch.Tensor, sizes: Sequence[int], p: float) -> torch.Tensor:
+    """(B, T, 5) codes ((B, T, 5, D) vector codes) with each stream's code at each step
+    replaced, with probability p, by a uniformly random code of that stream (all D numbers
+    of a vector code at once). Uses torch's global generator (seeded and checkpointed by the
+    training loop)."""
+    b, t, n = codes.shape[:3]
+    hit = torch.rand(b, t, n, device=codes.device) < p
+    k = torch.tensor(list(sizes), device=codes.device, dtype=torch.float32)
+    shape = codes.shape
+    if codes.dim() == 4:
+        hit, k = hit.unsqueeze(-1), k[:, None]
+    rand = (torch.rand(shape, device=codes.device) * k).long().clamp_max(k.long() - 1)
+    return torch.where(hit, rand, codes)
 
 
 def _spread(n: int, k: int) -> list[int]:
@@ -369,7 +389,8 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
             "data": {**data_description(clips, data_note), "train_pairings": len(train_data),
                      "val_pairings": len(val_data), "val_clips": list(split.val_clips),
                      **_masked_pairings(train_data)}}
-    return token_task(mcfg, cfg.transformer.optim, train_data, val_data, meta)
+    return token_task(mcfg, cfg.transformer.optim, train_data, val_data, meta,
+                      cfg.transformer.token_noise)
 
 
 def _masked_pairings(data: Sequence[TokenClip]) -> dict[str, int]:
