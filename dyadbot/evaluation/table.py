@@ -61,15 +61,16 @@ def dyad_table(result: EvaluationResult) -> str:
 
 
 def rules_table(result: EvaluationResult) -> str:
-    header = ["", "nod after phrase end", "nod chance", "nod delay (s)", "stroke lift",
-              "stroke lift +1 s", "arm elevation happy − sad (°)"]
+    header = ["", "nod after phrase end", "nod chance", "nod lift", "nod delay (s)",
+              "stroke lift", "stroke lift +1 s", "arm elevation happy − sad (°)"]
     rows = []
     for r in result.rows:
         u = r.rules
         edit = DASH
         if u.edit_effect_deg is not None and math.isfinite(u.edit_effect_deg):
             edit = f"{u.edit_effect_deg:+.1f} ({u.edit_high_deg:.1f} vs {u.edit_low_deg:.1f})"
-        rows.append([r.label, num(u.nod_hit), num(u.nod_chance), num(u.nod_delay_s),
+        lift = u.nod_hit / u.nod_chance if u.nod_chance > 0 else float("nan")
+        rows.append([r.label, num(u.nod_hit), num(u.nod_chance), num(lift), num(u.nod_delay_s),
                      num(u.stroke_lift), num(u.stroke_control), edit])
     return _table(header, rows)
 
