@@ -244,3 +244,17 @@ def test_exported_copula_is_the_trained_runs_estimate(fsq_model, model):
     got = model.run("code_copula", {"normal": z})[0]
     want = ndtr(np.einsum("sij,bsj->bsi", factor, z.astype(np.float64)))
     assert np.allclose(got, want, atol=1e-5)
+
+
+def test_a_run_from_before_the_copula_resumes_with_the_identity():
+    """A vector-code checkpoint without the copula buffer (trained before decision 27)
+    loads into a copula model: its numbers are drawn on their own until re-estimated."""
+    from dyadbot.training.transformer import ChainConfig, ChainGenerator
+
+    old = ChainGenerator(ChainConfig(codebook_sizes=(LEVELS,) * 5, code_dims=3, code_prior=True,
+                                     code_input="values", d_model=16, n_heads=2, n_layers=1))
+    new = ChainGenerator(ChainConfig.from_dict({**old.cfg.to_dict(), "code_copula": True}))
+    torch.nn.init.normal_(old.prior)
+    new.load_state_dict(old.state_dict())  # strict, as the training loop's resume loads
+    assert torch.equal(new.prior, old.prior)
+    assert torch.equal(new.copula, torch.eye(3).expand(5, 3, 3))

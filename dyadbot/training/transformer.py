@@ -470,6 +470,14 @@ class ChainGenerator(nn.Module):
             eye = torch.eye(cfg.code_dims).expand(N_STREAMS, -1, -1).contiguous()
             self.register_buffer("copula", eye)
 
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # a vector-code run checkpointed before the copula existed (decision 26) resumes
+        # with the identity: its numbers drawn on their own until the next checkpoint
+        key = prefix + "copula"
+        if self.cfg.code_copula and key not in state_dict:
+            state_dict[key] = self.copula.detach().clone()
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
     def copula_uniform(self, normal: torch.Tensor) -> torch.Tensor:
         """(..., 5, D) independent standard normals → (..., 5, D) uniforms in (0, 1), each
         stream's correlated by its copula factor: Φ(L z). A number is then drawn as the
