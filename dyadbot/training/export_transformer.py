@@ -50,34 +50,27 @@ class _Step(nn.Module):
         return self.net.step(tokens, position, cond, past_keys, past_values)
 
 
-class _Prior(nn.Module):
-    def __init__(self, model: ChainGenerator):
-        super().__init__()
-        self.model = model
+class _Method(nn.Module):
+    """One method of the generator as the forward pass to trace (the prior, the copula)."""
 
-    def forward(self, previous):
-        return self.model.prior_logits(previous)
+    def __init__(self, model: ChainGenerator, method: str):
+        super().__init__()
+        self.model, self.method = model, method
+
+    def forward(self, *args):
+        return getattr(self.model, self.method)(*args)
 
 
 def export_prior(model: ChainGenerator, path: Path) -> Path:
     c = model.cfg
     previous = torch.zeros(1, len(TOKEN_ORDER), c.code_dims, dtype=torch.long)
-    return _export(_Prior(model), (previous,), path, ["previous"], ["logits"],
+    return _export(_Method(model, "prior_logits"), (previous,), path, ["previous"], ["logits"],
                    {"previous": {0: "batch"}, "logits": {0: "batch"}})
-
-
-class _Copula(nn.Module):
-    def __init__(self, model: ChainGenerator):
-        super().__init__()
-        self.model = model
-
-    def forward(self, normal):
-        return self.model.copula_uniform(normal)
 
 
 def export_copula(model: ChainGenerator, path: Path) -> Path:
     normal = torch.zeros(1, len(TOKEN_ORDER), model.cfg.code_dims)
-    return _export(_Copula(model), (normal,), path, ["normal"], ["uniform"],
+    return _export(_Method(model, "copula_uniform"), (normal,), path, ["normal"], ["uniform"],
                    {"normal": {0: "batch"}, "uniform": {0: "batch"}})
 
 
@@ -275,8 +268,8 @@ def export(ckpt, out_dir: Path):
     modules = {"style_encoder": model.style_encoder, "audio_encoder": model.conditioner,
                **{Path(step_file(model, i)).stem: _Step(net)
                   for i, net in enumerate(model.stages)},
-               **({"code_prior": _Prior(model)} if files.prior is not None else {}),
-               **({"code_copula": _Copula(model)} if files.copula is not None else {})}
+               **({"code_prior": _Method(model, "prior_logits")} if files.prior is not None else {}),
+               **({"code_copula": _Method(model, "copula_uniform")} if files.copula is not None else {})}
     inputs = _parity_inputs(model)
 
     def check(folder: Path) -> dict[str, float]:

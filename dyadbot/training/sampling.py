@@ -32,11 +32,16 @@ def draw(logits: torch.Tensor, cfg: SamplingConfig, gen: torch.Generator) -> tor
         return draw(logits.reshape(b * d, k), cfg, gen).reshape(b, d)
     if cfg.temperature <= 0:
         return logits.argmax(dim=-1)
+    return torch.multinomial(_tempered(logits, cfg).softmax(dim=-1), 1, generator=gen)[:, 0]
+
+
+def _tempered(logits: torch.Tensor, cfg: SamplingConfig) -> torch.Tensor:
+    """Logits / temperature, everything below the k-th largest of each row masked (top-k)."""
     z = logits / cfg.temperature
     if 0 < cfg.top_k < z.shape[-1]:
-        kth = z.topk(cfg.top_k, dim=-1).values[:, -1:]
+        kth = z.topk(cfg.top_k, dim=-1).values[..., -1:]
         z = z.masked_fill(z < kth, float("-inf"))
-    return torch.multinomial(z.softmax(dim=-1), 1, generator=gen)[:, 0]
+    return z
 
 
 def draw_at(logits: torch.Tensor, cfg: SamplingConfig, uniform: torch.Tensor) -> torch.Tensor:
@@ -45,10 +50,7 @@ def draw_at(logits: torch.Tensor, cfg: SamplingConfig, uniform: torch.Tensor) ->
     temperature and top-k) passes its uniform."""
     if cfg.temperature <= 0:
         return logits.argmax(dim=-1)
-    z = logits.double() / cfg.temperature
-    if 0 < cfg.top_k < z.shape[-1]:
-        kth = z.topk(cfg.top_k, dim=-1).values[..., -1:]
-        z = z.masked_fill(z < kth, float("-inf"))
+    z = _tempered(logits.double(), cfg)
     cdf = (z - z.amax(dim=-1, keepdim=True)).exp().cumsum(dim=-1)
     hit = (cdf <= uniform.double().unsqueeze(-1) * cdf[..., -1:]).sum(dim=-1)
     return hit.clamp_max(z.shape[-1] - 1)
