@@ -106,13 +106,15 @@ def offline(model_dir: Path, seconds: float, threads: int) -> dict:
             "x_realtime_total": seconds / (t3 - t2), "x_realtime_engine": seconds / (t2 - t1)}
 
 
-def streaming(model_dir: Path, seconds: float, threads: int) -> dict:
+def streaming(model_dir: Path, seconds: float, threads: int, spread: int | None = 1) -> dict:
+    """Push one window step of audio at a time; `spread`: the streamer's backlog spread
+    (`spread_steps`, None: every waiting step in the push that frees it, the old way)."""
     from dyadbot.generator import Streamer, load_model
 
     model = load_model(model_dir, threads=threads)
     audio = synth_conversation(seconds, seed=1)
     hop = int(16000 * model.window / model.fps)  # one window step of audio per push
-    s = Streamer(model)
+    s = Streamer(model, spread_steps=spread)
     lat = []
     for k in range(0, audio.shape[1], hop):
         t = time.perf_counter()
@@ -159,10 +161,12 @@ def main() -> None:
     print(f"offline {off['seconds']:.0f} s: features {off['features_s']:.2f} s, engine "
           f"{off['engine_s']:.2f} s ({off['x_realtime_engine']:.1f}x), total {off['total_s']:.2f} s "
           f"= {off['x_realtime_total']:.1f}x real time (target >= 30x, issue 13)")
-    st = streaming(model_dir, min(args.seconds, 30.0), args.threads)
-    print(f"streaming: {st['pushes']} pushes of {st['push_audio_ms']:.0f} ms audio; step p50 "
-          f"{st['p50_ms']:.1f} ms, p99 {st['p99_ms']:.1f} ms, max {st['max_ms']:.1f} ms (target p99 "
-          f"<= 30 ms); algorithmic latency {st['latency_s']:.2f} s")
+    # the streamer as shipped, and in the same process the old way (no backlog spread)
+    for spread, label in ((1, "streaming"), (None, "  without the backlog spread")):
+        st = streaming(model_dir, min(args.seconds, 30.0), args.threads, spread)
+        print(f"{label}: {st['pushes']} pushes of {st['push_audio_ms']:.0f} ms audio; step p50 "
+              f"{st['p50_ms']:.1f} ms, p99 {st['p99_ms']:.1f} ms, max {st['max_ms']:.1f} ms (target "
+              f"p99 <= 30 ms); algorithmic latency {st['latency_s']:.2f} s")
     if not args.skip_memory:
         mem = peak_memory(model_dir, args.minutes, args.threads)
         print(f"{args.minutes:g}-minute conversation: total {mem['total_s']:.1f} s "

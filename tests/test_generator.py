@@ -182,6 +182,35 @@ def test_streaming_engine_equals_offline_and_streamer_latency_is_bounded(model, 
     assert s.latency_s < 3.0
 
 
+def test_streamer_spreads_the_steps_waiting_after_a_role_swap_with_the_same_bytes(model,
+                                                                                conversation_wav):
+    """A role swap leaves several chain steps waiting; the streamer draws at most the new
+    steps plus one waiting step per push (the backlog spread, a swap counting as a step);
+    the motion is the same bytes as drawing them all at once, a step at most one push later."""
+    audio = np.stack(load_conversation(conversation_wav).signals)
+    hop = SR * 4 // 30  # one window step per push
+    runs = {}
+    for spread in (None, 1):
+        s = Streamer(model, settings(seed=5), spread_steps=spread)
+        steps, frames, feats = [], [], []
+        for k in range(0, audio.shape[1], hop):
+            before = s.engine.step_next
+            wins = s.push(audio[:, k:k + hop])
+            steps.append(s.engine.step_next - before)
+            frames.append(sum(w.n_frames for w in wins))
+            feats += [w.features for w in wins]
+        feats += [w.features for w in s.finish()]
+        runs[spread] = steps, frames, np.concatenate(feats, axis=1)
+    (all_steps, all_frames, ref), (spread_steps, spread_frames, got) = runs[None], runs[1]
+    assert max(all_steps) >= 3  # the conversation's swaps do leave a backlog
+    assert max(spread_steps) <= 2
+    assert np.array_equal(got, ref)
+    late = np.cumsum(all_frames) - np.cumsum(spread_frames)  # frames held back, per push
+    assert late.min() >= 0 and late.max() <= model.window  # at most one step, one push later
+    with pytest.raises(ValueError, match="max_steps"):
+        Engine(model).push(max_steps=0)
+
+
 def test_streamer_from_audio_matches_offline_where_its_features_match(model, conversation_wav):
     """Chunked features equal whole-file features except log_f0/voiced (Praat interpolates
     log_f0 through unvoiced stretches up to the next voiced frame, which a stream has not

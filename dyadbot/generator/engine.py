@@ -156,6 +156,7 @@ class Engine:
         self.cond: dict[int, np.ndarray] = {}
         self.cond_next = 0
         self.step_next = 0
+        self.step_budget: int | None = None  # chain steps the current push may still draw
         guidance = float(self.s.style_guidance)
         if problem := guidance_problem(guidance):
             raise ValueError(f"style guidance {problem}")
@@ -177,11 +178,18 @@ class Engine:
 
     # --- input ---------------------------------------------------------------------------
 
-    def push(self, features: np.ndarray | None = None, flags: np.ndarray | None = None
-             ) -> list[MotionWindow]:
-        """(2, n, D) normalised features and/or (2, n) speaking flags → newly final windows."""
+    def push(self, features: np.ndarray | None = None, flags: np.ndarray | None = None,
+             max_steps: int | None = None) -> list[MotionWindow]:
+        """(2, n, D) normalised features and/or (2, n) speaking flags → newly final windows.
+
+        `max_steps` caps the chain steps drawn in this call (None: all that can be); the
+        rest are drawn by later calls or `finish`, the same steps with the same bytes, so a
+        streamer can spread a backlog (the steps after a role swap) over several pushes."""
         if self.finished:
             raise RuntimeError("push after finish")
+        if max_steps is not None and max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        self.step_budget = max_steps
         with capped(self.m.threads):
             return self._smoothed(self._push(features, flags), final=False)
 
@@ -217,6 +225,7 @@ class Engine:
                                             for p in range(2)]))
             self.flags.append(np.repeat(self.flags.get(n - 1, n), pad, axis=0))
         self.finished = True
+        self.step_budget = None
         return self._advance()
 
     def _append_features(self, features: np.ndarray) -> None:
@@ -301,12 +310,15 @@ class Engine:
     def _sample(self) -> bool:
         moved = False
         limit = min(len(self.roles), self.cond_next)
-        while self.step_next < limit:
+        while self.step_next < limit and self.step_budget != 0:
             t = self.step_next
             if t == 0:
                 self._start_segments(0, None)
-            elif self.roles[t] != self.roles[t - 1] and not self._swap(t):
-                return moved
+            elif self.roles[t] != self.roles[t - 1]:
+                if not self._swap(t):
+                    return moved
+                if self.step_budget is not None:  # the swap's encoders and cache prime cost
+                    self.step_budget = max(1, self.step_budget - 1)  # about a step; t still is
             sp = self.roles[t]
             codes = self.sampler.step(self.cond[t][sp])
             for p in range(2):
@@ -315,6 +327,8 @@ class Engine:
                     if ROLE_STREAMS[seg.role][part] is not None:
                         seg.codes[part].append(self._code(codes[SLOT_OF[seg.role, part]]))
             self.step_next += 1
+            if self.step_budget is not None:
+                self.step_budget -= 1
             moved = True
             if self.progress:
                 self.progress(self.step_next)

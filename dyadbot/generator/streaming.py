@@ -31,11 +31,19 @@ from dyadbot.generator.model import GeneratorModel
 from dyadbot.generator.modes import EXACT, Mode
 from dyadbot.generator.vad import VadSettings, VoiceActivity
 
+# After a role swap the engine has several chain steps waiting at once (the swap waits for
+# the old segments' last frames to be final); drawing them all in one push made that push
+# 2× the others. One waiting step per push on top of the new ones spreads them over the
+# next pushes: the same steps and bytes, a few windows one push later (docs/generator.md,
+# "Speed").
+DEFAULT_SPREAD_STEPS = 1
+
 
 class Streamer:
     def __init__(self, model: GeneratorModel, settings: GenerationSettings | None = None,
                  sr: int = 16000, channels: int = 2, vad: VadSettings | None = None,
-                 context_s: float = 0.5, mode: Mode = EXACT, pitch_margin_s: float = 0.1):
+                 context_s: float = 0.5, mode: Mode = EXACT, pitch_margin_s: float = 0.1,
+                 spread_steps: int | None = DEFAULT_SPREAD_STEPS):
         if channels not in (1, 2):
             raise ConversationError(f"channels must be 1 (one speaker) or 2 (one person per "
                                     f"channel), got {channels}")
@@ -45,6 +53,11 @@ class Streamer:
         self.settings = settings or GenerationSettings()
         self.vad_settings = vad or VadSettings()
         self.engine = Engine(model, self.settings, mode=mode)
+        # a push draws at most the steps its audio brought plus `spread_steps` waiting ones
+        # (None: all waiting ones); see DEFAULT_SPREAD_STEPS
+        if spread_steps is not None and spread_steps < 1:
+            raise ConversationError(f"spread_steps must be >= 1 or None, got {spread_steps}")
+        self.spread = spread_steps
         self.vad = VoiceActivity(channels, self.vad_settings)
         self.resampler = None
         if self.sr != self.fs:
@@ -110,6 +123,9 @@ class Streamer:
             for c in range(self.channels):
                 f = extract_features(buf[c], self.fs, None, self.cfg)
                 new.append(f)
+        cap = None
+        if self.spread is not None:
+            cap = -(-max(0, ready - self.frames) // self.m.window) + self.spread
         if new:
             a, b = self.frames - g0, ready - g0
             energy = np.stack([f.energy[a:b, 0] for f in new])
@@ -124,7 +140,7 @@ class Streamer:
         flags = self.vad.push(energy, voiced, final=final)
         if self.channels == 1:
             flags = np.concatenate([flags, np.zeros_like(flags)])
-        out = self.engine.push(x, flags)
+        out = self.engine.push(x, flags, max_steps=None if final else cap)
         keep = max(0, self.frames - self.context) // self.grid * self.grid
         cut = int(round(keep * self.fs / self.fps)) - self.a0
         if cut > 0:

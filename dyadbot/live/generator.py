@@ -48,8 +48,9 @@ class LiveGenerator:
         self.model = model
         self.sr = int(sr)
         self.pitch_margin_s = pitch_margin_s
+        # every step as soon as its audio is in: a robot cannot wait for a spread backlog
         self.streamer = Streamer(model, settings, sr=sr, channels=channels, vad=vad,
-                                 mode=CAUSAL, pitch_margin_s=pitch_margin_s)
+                                 mode=CAUSAL, pitch_margin_s=pitch_margin_s, spread_steps=None)
         self.engine = self.streamer.engine
         cfg = model.feature_config
         self.fs, self.fps = cfg.sr, cfg.fps
