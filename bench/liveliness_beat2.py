@@ -1,7 +1,7 @@
 """Generated speaker against the real BEAT2 talker, part by part (issue: lively, no jitter).
 
     python bench/liveliness_beat2.py [--model DIR ...] [--seeds 3] [--temperature 1] [--top-k 0]
-                                     [--smooth SIGMA] [--style-from WAV [--style-guidance G]]
+                                     [--smooth SIGMA] [--style-from WAV [--style-guidance G] [--style-strength A]]
 
 Generates both people's motion from the real BEAT2 recording in ../shared/data/beat2_scott
 (mono: A talks, B listens) with each model and sampling seed, and prints, for person A's
@@ -36,6 +36,8 @@ def main() -> int:
     ap.add_argument("--style-from", metavar="WAV", help="an emotion edit: the style of this recording")
     ap.add_argument("--style-guidance", type=float, default=1.0,
                     help="how far the edit pushes towards that style (default 1)")
+    ap.add_argument("--style-strength", type=float, default=1.0,
+                    help="how far the edit moves the style input itself (default 1)")
     args = ap.parse_args()
     if not CLIP.with_suffix(".npz").is_file():
         print(f"error: {CLIP}.npz is absent (the real BEAT2 clip in ../shared/data)", file=sys.stderr)
@@ -61,7 +63,8 @@ def main() -> int:
         for seed in range(args.seeds):
             s = GenerationSettings(SamplingSettings(args.temperature, args.top_k, seed),
                                    smooth_sigma=args.smooth, style=style,
-                                   style_guidance=args.style_guidance if args.style_from else 1.0)
+                                   style_guidance=args.style_guidance if args.style_from else 1.0,
+                                   style_strength=args.style_strength)
             m = generate(model, conv, s)
             n = min(m.poses.shape[1], real.poses.shape[1])
             got = pooled_liveliness([(np.asarray(m.poses[0, :n]), m.fps, np.asarray(m.speaking[0, :n]))])
@@ -69,7 +72,8 @@ def main() -> int:
         smooth = "default" if args.smooth is None else f"{args.smooth:g}"
         print(f"{folder}  (temperature {args.temperature:g}, top-k {args.top_k}, smoothing "
               f"{smooth}, {args.seeds} seeds; "
-              + (f"style from {args.style_from}, guidance {args.style_guidance:g}; "
+              + (f"style from {args.style_from}, guidance {args.style_guidance:g}, "
+                 f"strength {args.style_strength:g}; "
                  if args.style_from else "") +
               "mean over seeds, min-max in brackets)")
         print(f"  {'part':18s} {'std ratio':>20s} {'jitter ratio':>20s}")

@@ -1,5 +1,5 @@
-"""Emotion editing with style guidance: codes drawn from own + g · (styled − own) logits
-(docs/generator.md, "Emotion editing")."""
+"""Emotion editing with style guidance: codes drawn from own + g · (styled − own) logits, and
+the style input moved own + a · (style − own) (docs/generator.md, "Emotion editing")."""
 
 from __future__ import annotations
 
@@ -58,6 +58,34 @@ def test_guidance_zero_is_no_edit_and_other_guidances_edit(model, wavs):
     assert np.abs(pushed.poses - alone.poses).max() > 1e-4
 
 
+def test_style_strength_moves_the_style_input_away_from_the_conversations_own(model, wavs,
+                                                                             monkeypatch):
+    conv = load_conversation(wavs[0])
+    style = style_vector(model, wavs[1])
+    plain = generate(model, conv, _settings())
+    none = generate(model, conv, _settings(style=style, style_strength=0.0))
+    for a in ("poses", "expressions", "speaking"):  # own + 0 · (style − own): no edit
+        np.testing.assert_array_equal(getattr(none, a), getattr(plain, a))
+    graphs = model.manifest.transformer["graphs"]
+    seen: dict[str, list[np.ndarray]] = {"own": [], "fed": []}
+    run = model.run
+
+    def spy(graph, feeds):
+        out = run(graph, feeds)
+        if graph == graphs["style"]:
+            seen["own"].append(out[0])
+        elif graph == graphs["audio"]:
+            seen["fed"].append(feeds["style"])
+        return out
+
+    monkeypatch.setattr(model, "run", spy)
+    generate(model, conv, _settings(style=style, style_guidance=1.0, style_strength=6.0))
+    own, fed = seen["own"], seen["fed"]
+    assert len(own) == len(fed) > 0  # one branch (guidance 1): the moved style alone
+    for o, f in zip(own, fed, strict=True):
+        np.testing.assert_allclose(f, o + 6.0 * (style[None, None] - o), rtol=1e-5, atol=1e-5)
+
+
 def test_guidance_is_ignored_without_a_style(model, wavs):
     conv = load_conversation(wavs[0])
     a = generate(model, conv, _settings(style_guidance=5.0))
@@ -83,6 +111,8 @@ def test_guidance_out_of_range_is_refused(model):
 @pytest.mark.parametrize("extra, message", [
     (["--style-guidance", "2"], "--style-guidance needs --style-from WAV"),
     (["--style-from", "OTHER", "--style-guidance", "-1"], "--style-guidance must be within 0–10"),
+    (["--style-strength", "2"], "--style-strength needs --style-from WAV"),
+    (["--style-from", "OTHER", "--style-strength", "11"], "--style-strength must be within 0–10"),
 ])
 def test_cli_refuses_a_bad_style_guidance(capsys, tmp_path, tiny_model, wavs, extra, message):
     out = tmp_path / "m.npz"

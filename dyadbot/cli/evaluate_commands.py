@@ -24,7 +24,8 @@ def _command_line(args) -> str:
             ("--train-data", args.train_data, None), ("--seeds", args.seeds, 1),
             ("--seed", args.seed, 0), ("--temperature", args.temperature, 1.0),
             ("--top-k", args.top_k, 0), ("--fgd", args.fgd, None),
-            ("--edit-clips", args.edit_clips, 6), ("--max-clips", args.max_clips, None),
+            ("--edit-clips", args.edit_clips, 6), ("--style-guidance", args.style_guidance, None),
+            ("--style-strength", args.style_strength, None), ("--max-clips", args.max_clips, None),
             ("--cache", args.cache, None), ("-o", args.output, None), ("--json", args.json, None)):
         if value != default:
             parts += [flag, f"{value:g}" if isinstance(value, float) else str(value)]
@@ -48,7 +49,7 @@ def cmd_evaluate(args) -> int:
         train_data=Path(args.train_data) if args.train_data else None, seeds=args.seeds,
         seed=args.seed, temperature=args.temperature, top_k=args.top_k,
         fgd=Path(args.fgd) if args.fgd else None, edit_clips=args.edit_clips,
-        style_guidance=args.style_guidance,
+        style_guidance=args.style_guidance, style_strength=args.style_strength,
         words=not args.no_words, cache=Path(args.cache) if args.cache else None,
         max_clips=args.max_clips, progress=not args.quiet)
     result = evaluate(settings)
@@ -89,6 +90,9 @@ def register(sub) -> None:
     p.add_argument("--style-guidance", type=float, metavar="G",
                    help="how far the emotion edit pushes towards the other style, as in "
                         "`generate --style-guidance` (default: generate's, 3)")
+    p.add_argument("--style-strength", type=float, metavar="A",
+                   help="how far the emotion edit moves the style input, as in "
+                        "`generate --style-strength` (default: generate's, 6)")
     p.add_argument("--no-words", action="store_true", help="generate without the words.json text")
     p.add_argument("--max-clips", type=int, help="use only the first N held-out clips")
     p.add_argument("--cache", metavar="DIR",

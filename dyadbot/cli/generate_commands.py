@@ -40,7 +40,7 @@ def _model_dir(arg: str | None) -> Path:
 
 def _settings(args, model):
     from dyadbot.generator import GenerationSettings, SamplingSettings, style_vector
-    from dyadbot.generator.engine import guidance_problem
+    from dyadbot.generator.engine import guidance_problem, strength_problem
 
     sampling = SamplingSettings(float(args.temperature), int(args.top_k), int(args.seed))
     style = style_vector(model, args.style_from) if args.style_from else None
@@ -54,6 +54,13 @@ def _settings(args, model):
         if problem := guidance_problem(guidance):
             raise InputError(f"--style-guidance {problem}")
         settings = dataclasses.replace(settings, style_guidance=float(guidance))
+    strength = getattr(args, "style_strength", None)
+    if strength is not None:
+        if not args.style_from:
+            raise InputError("--style-strength needs --style-from WAV (the style to move towards)")
+        if problem := strength_problem(strength):
+            raise InputError(f"--style-strength {problem}")
+        settings = dataclasses.replace(settings, style_strength=float(strength))
     return settings
 
 
@@ -262,6 +269,9 @@ def _generation_args(p) -> None:
     p.add_argument("--style-guidance", type=float, metavar="G",
                    help="how far to push the motion towards --style-from's style: 0 = not at "
                         "all, 1 = that style alone, more = further (default 3, at most 10)")
+    p.add_argument("--style-strength", type=float, metavar="A",
+                   help="how far to move the style input itself: own + A·(style − own); 0 = no "
+                        "edit, 1 = the style as given (default 6, at most 10)")
     p.add_argument("--stereo-as-two", action="store_true",
                    help="read a stereo file as A = left, B = right even when both channels carry "
                         "the same voice")

@@ -65,6 +65,7 @@ class EvalSettings:
     fgd: Path | None = None
     edit_clips: int = 6
     style_guidance: float | None = None  # of the emotion edit (None: the generator's default)
+    style_strength: float | None = None  # of the emotion edit (None: the generator's default)
     words: bool = True
     cache: Path | None = None
     max_clips: int | None = None
@@ -77,10 +78,12 @@ class EvalSettings:
             raise InputError(f"--seed must be >= 0, got {self.seed}")
         if self.edit_clips < 0:
             raise InputError(f"--edit-clips must be >= 0, got {self.edit_clips}")
-        from dyadbot.generator.engine import guidance_problem
+        from dyadbot.generator.engine import guidance_problem, strength_problem
 
         if self.style_guidance is not None and (problem := guidance_problem(self.style_guidance)):
             raise InputError(f"--style-guidance {problem}")
+        if self.style_strength is not None and (problem := strength_problem(self.style_strength)):
+            raise InputError(f"--style-strength {problem}")
         if self.max_clips is not None and self.max_clips < 1:
             raise InputError(f"--max-clips must be >= 1, got {self.max_clips}")
         if self.temperature < 0:
@@ -185,7 +188,7 @@ class Generator:
         if audio not in self._audio_keys:
             self._audio_keys[audio] = hashlib.sha1(audio.read_bytes()).hexdigest()
         h.update(f"{self._audio_keys[audio]}|{seed}|{self.s.temperature}|{self.s.top_k}|"
-                 f"{self.s.words}|{style_tag}|{self._guidance() if style_tag else ''}".encode())
+                 f"{self.s.words}|{style_tag}|{self._edit_key() if style_tag else ''}".encode())
         return h.hexdigest()[:20]
 
     def _guidance(self) -> float:
@@ -193,6 +196,18 @@ class Generator:
 
         g = self.s.style_guidance
         return DEFAULT_STYLE_GUIDANCE if g is None else g
+
+    def _strength(self) -> float:
+        from dyadbot.generator.engine import DEFAULT_STYLE_STRENGTH
+
+        a = self.s.style_strength
+        return DEFAULT_STYLE_STRENGTH if a is None else a
+
+    def _edit_key(self) -> str:
+        """The edit's settings in a cache key (guidance alone when the strength is 1, so
+        motion cached before the strength existed is still found)."""
+        a = self._strength()
+        return f"{self._guidance()}" if a == 1.0 else f"{self._guidance()}|{a}"
 
     def motion(self, entry: ModelEntry, clip: CorpusClip, seed: int,
                style: np.ndarray | None = None, style_tag: str = "") -> DyadMotion:
@@ -212,7 +227,8 @@ class Generator:
                 words = [list(w) for w in clip.words] + [None] * (2 - len(clip.words))
                 conv = dataclasses.replace(conv, words=tuple(words))
             settings = GenerationSettings(SamplingSettings(self.s.temperature, self.s.top_k, seed),
-                                          style=style, style_guidance=self._guidance())
+                                          style=style, style_guidance=self._guidance(),
+                                          style_strength=self._strength())
             t0 = time.perf_counter()
             motion = generate(entry.model, conv, settings)
             self.seconds += time.perf_counter() - t0

@@ -45,12 +45,20 @@ ROLE_STREAMS = {role: {part: STREAMS[f"{role}_{part}"].name if (role, part) in S
 
 DEFAULT_STYLE_GUIDANCE = 3.0  # the emotion edit's push: 3× the style's own effect (measured)
 MAX_GUIDANCE = 10.0  # style guidance above this leaves the motion the model knows
+# the emotion edit's style input: own + 6·(style − own) (measured, decision 29)
+DEFAULT_STYLE_STRENGTH = 6.0
+MAX_STRENGTH = 10.0  # beyond it the style input is far outside what the model was trained on
 
 
 def guidance_problem(g: float) -> str | None:
     """Why `g` cannot be a style guidance (one line), or None; the one range check of the
     engine, `generate --style-guidance` and `dyadbot evaluate`."""
     return None if 0.0 <= g <= MAX_GUIDANCE else f"must be within 0–{MAX_GUIDANCE:g}, got {g:g}"
+
+
+def strength_problem(a: float) -> str | None:
+    """Why `a` cannot be a style strength (one line), or None (engine, CLI, evaluate)."""
+    return None if 0.0 <= a <= MAX_STRENGTH else f"must be within 0–{MAX_STRENGTH:g}, got {a:g}"
 
 
 @dataclass(frozen=True)
@@ -67,6 +75,10 @@ class GenerationSettings:
     # logits, own = the conversation's own style (1: the styled logits alone; 0: no edit;
     # docs/generator.md, "Emotion editing"). Unused without a style.
     style_guidance: float = DEFAULT_STYLE_GUIDANCE
+    # how far the style input itself is moved: own + a·(style − own), own = the
+    # conversation's own style at each step (1: the style as given, 0: no edit; decision
+    # 29). Unused without a style.
+    style_strength: float = DEFAULT_STYLE_STRENGTH
     chunk_steps: int = 64  # most steps handled per graph call when much input is waiting
     # Gaussian smoothing of the body and hands, in frames (0: off; None: the engine mode's
     # default, `Mode.smooth_sigma`); frames wait ceil(2·sigma) more (generator.smoothing)
@@ -160,6 +172,8 @@ class Engine:
         guidance = float(self.s.style_guidance)
         if problem := guidance_problem(guidance):
             raise ValueError(f"style guidance {problem}")
+        if problem := strength_problem(float(self.s.style_strength)):
+            raise ValueError(f"style strength {problem}")
         if self.s.style is None:
             guidance = 1.0  # nothing to push towards: the conversation's own style alone
         self.sampler = ChainSampler(model, self.s.sampling, self.overlap, guidance)
@@ -291,9 +305,14 @@ class Engine:
         # the sampler's branches: the given style (if any), then the conversation's own where
         # there is none or where guidance needs it as its reference
         styles = [] if self.fixed_style is None else [self.fixed_style]
-        if self.fixed_style is None or self.sampler.branches == 2:
-            styles.append(self.m.run(self.m.manifest.transformer["graphs"]["style"],
-                                     {"mel": np.ascontiguousarray(x[:, :, self.m.mel_columns])})[0])
+        strength = float(self.s.style_strength)
+        if self.fixed_style is None or self.sampler.branches == 2 or strength != 1.0:
+            own = self.m.run(self.m.manifest.transformer["graphs"]["style"],
+                             {"mel": np.ascontiguousarray(x[:, :, self.m.mel_columns])})[0]
+            if self.fixed_style is not None and strength != 1.0:
+                styles = [np.ascontiguousarray(own + strength * (self.fixed_style - own))]
+            if self.fixed_style is None or self.sampler.branches == 2:
+                styles.append(own)
         a, b = self.ids
         conds = [self.m.run(self.m.manifest.transformer["graphs"]["audio"], {
             "features": np.ascontiguousarray(x[:, :, self.m.cond_columns]), "style": style,

@@ -24,7 +24,7 @@ def style_vector(model: GeneratorModel, audio: str | os.PathLike) -> np.ndarray:
     """The clip-level style of a recording (its channel mix): the mean of the style
     encoder's sliding-window vectors. Passed as `GenerationSettings.style`, it moves the motion
     towards that style while the conversation's audio still drives the content and timing
-    (emotion editing; `GenerationSettings.style_guidance` says how far)."""
+    (emotion editing; `GenerationSettings.style_strength` and `style_guidance` say how far)."""
     read_checked(Path(audio))  # the same checks as a conversation file
     y, sr = load_audio(audio, sr=None)
     x = model.stats.apply(extract_features(y, sr, None, model.feature_config))
@@ -57,7 +57,8 @@ def motion_of(windows: list[MotionWindow], engine: Engine, conv: Conversation,
     feats = np.concatenate([w.features for w in windows], axis=1)
     speaking = np.concatenate([w.speaking for w in windows], axis=1)
     s = settings.sampling
-    extra = (f", style from another clip, guidance {settings.style_guidance:g}"
+    extra = (f", style from another clip, strength {settings.style_strength:g}, guidance "
+             f"{settings.style_guidance:g}"
              if settings.style is not None else "")
     source = (f"dyadbot generate {conv.source} ({conv.kind}; model {model.description}; "
               f"seed {s.seed}, temperature {s.temperature:g}, top-k {s.top_k}{extra})")
