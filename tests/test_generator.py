@@ -26,6 +26,7 @@ from dyadbot.generator import (
     style_vector,
 )
 from dyadbot.generator.chain import ChainSampler
+from dyadbot.generator.errors import ConversationError
 from dyadbot.generator.features import normalise, person_features, speaking_flags
 from dyadbot.generator.roles import RoleTracker
 from dyadbot.modelformat.parts import TOKEN_ORDER
@@ -78,6 +79,42 @@ def test_output_length_is_duration_times_30(model, tmp_path, seconds):
     motion = generate(model, load_conversation(path), settings())
     assert motion.n_frames == int(np.floor(seconds * 30 + 0.5))
     assert motion.speaking.shape == (2, motion.n_frames)
+
+
+def test_the_listeners_streams_are_drawn_cooler_by_the_listener_scale(model, conversation_wav,
+                                                                     monkeypatch):
+    from dyadbot.generator import chain
+
+    conv = load_conversation(conversation_wav)
+    temps = []
+    real = chain.draw_with
+
+    def spy(logits, greedy, temperature, top_k, rng):
+        temps.append((greedy, temperature))
+        return real(logits, greedy, temperature, top_k, rng)
+
+    monkeypatch.setattr(chain, "draw_with", spy)
+    generate(model, conv, GenerationSettings(SamplingSettings(0.9, 0, 1, listener_scale=0.5)))
+    # per step two speaker streams at the temperature, three listener streams at 0.5 of it
+    assert {t for _, t in temps} == {0.9, 0.45} and not any(g for g, _ in temps)
+    assert sum(t == 0.45 for _, t in temps) * 2 == sum(t == 0.9 for _, t in temps) * 3
+    temps.clear()
+    generate(model, conv, GenerationSettings(SamplingSettings(1.0, 0, 1, listener_scale=0.0)))
+    assert {g for g, t in temps if t == 0.0} == {True}  # scale 0: the listener greedy
+    assert {g for g, t in temps if t == 1.0} == {False}
+    with pytest.raises(ConversationError, match="--listener-scale must be within 0–2, got 3"):
+        SamplingSettings(listener_scale=3.0)
+
+
+def test_cli_refuses_a_listener_scale_out_of_range(capsys, tmp_path, tiny_model, conversation_wav):
+    from dyadbot.cli.main import main
+
+    out = tmp_path / "m.npz"
+    code = main(["generate", str(conversation_wav), "-o", str(out), "--model",
+                 str(tiny_model / "model"), "--listener-scale", "2.5", "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 2 and "--listener-scale must be within 0–2, got 2.5" in err
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
 
 
 def test_numpy_sampler_reproduces_the_torch_reference_greedy(model, tiny_model, conversation_wav):

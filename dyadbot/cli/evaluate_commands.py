@@ -23,7 +23,8 @@ def _command_line(args) -> str:
     for flag, value, default in (
             ("--train-data", args.train_data, None), ("--seeds", args.seeds, 1),
             ("--seed", args.seed, 0), ("--temperature", args.temperature, 1.0),
-            ("--top-k", args.top_k, 0), ("--fgd", args.fgd, None),
+            ("--top-k", args.top_k, 0), ("--listener-scale", args.listener_scale, None),
+            ("--fgd", args.fgd, None),
             ("--edit-clips", args.edit_clips, 6), ("--style-guidance", args.style_guidance, None),
             ("--style-strength", args.style_strength, None), ("--max-clips", args.max_clips, None),
             ("--cache", args.cache, None), ("-o", args.output, None), ("--json", args.json, None)):
@@ -48,6 +49,7 @@ def cmd_evaluate(args) -> int:
         models=[Path(m) for m in args.model or []], data=Path(args.data),
         train_data=Path(args.train_data) if args.train_data else None, seeds=args.seeds,
         seed=args.seed, temperature=args.temperature, top_k=args.top_k,
+        listener_scale=args.listener_scale,
         fgd=Path(args.fgd) if args.fgd else None, edit_clips=args.edit_clips,
         style_guidance=args.style_guidance, style_strength=args.style_strength,
         words=not args.no_words, cache=Path(args.cache) if args.cache else None,
@@ -82,6 +84,9 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0, help="first sampling seed (default 0)")
     p.add_argument("--temperature", type=float, default=1.0, help="sampling temperature (default 1)")
     p.add_argument("--top-k", type=int, default=0, help="sample from the k likeliest codes (0 = all)")
+    p.add_argument("--listener-scale", type=float, metavar="S",
+                   help="draw the listener's streams at --temperature × S, as `generate "
+                        "--listener-scale` (default: generate's)")
     p.add_argument("--fgd", metavar="DIR",
                    help="FGD extractor folder (default: the shipped dyadbot/models/fgd/)")
     p.add_argument("--edit-clips", type=int, default=6,

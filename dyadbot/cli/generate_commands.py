@@ -41,8 +41,11 @@ def _model_dir(arg: str | None) -> Path:
 def _settings(args, model):
     from dyadbot.generator import GenerationSettings, SamplingSettings, style_vector
     from dyadbot.generator.engine import guidance_problem, strength_problem
+    from dyadbot.generator.sampling import DEFAULT_LISTENER_SCALE
 
-    sampling = SamplingSettings(float(args.temperature), int(args.top_k), int(args.seed))
+    scale = getattr(args, "listener_scale", None)
+    sampling = SamplingSettings(float(args.temperature), int(args.top_k), int(args.seed),
+                                DEFAULT_LISTENER_SCALE if scale is None else float(scale))
     style = style_vector(model, args.style_from) if args.style_from else None
     settings = GenerationSettings(sampling=sampling, style=style,
                                   variance=not getattr(args, "no_variance", False),
@@ -264,6 +267,9 @@ def _generation_args(p) -> None:
     p.add_argument("--temperature", type=float, default=1.0,
                    help="sampling temperature; 0 = greedy (default 1)")
     p.add_argument("--top-k", type=int, default=0, help="sample from the k likeliest codes (0 = all)")
+    p.add_argument("--listener-scale", type=float, default=None, metavar="S",
+                   help="draw the listener's streams at --temperature × S (0–2; default: the "
+                        "generator's, docs/generator.md \"Sampling\")")
     p.add_argument("--style-from", metavar="WAV",
                    help="take the motion style (emotion) from another recording")
     p.add_argument("--style-guidance", type=float, metavar="G",

@@ -62,6 +62,7 @@ class EvalSettings:
     seed: int = 0
     temperature: float = 1.0
     top_k: int = 0
+    listener_scale: float | None = None  # None: the generator's default
     fgd: Path | None = None
     edit_clips: int = 6
     style_guidance: float | None = None  # of the emotion edit (None: the generator's default)
@@ -88,6 +89,8 @@ class EvalSettings:
             raise InputError(f"--max-clips must be >= 1, got {self.max_clips}")
         if self.temperature < 0:
             raise InputError(f"--temperature must be >= 0, got {self.temperature:g}")
+        if self.listener_scale is not None and not 0 <= self.listener_scale <= 2:
+            raise InputError(f"--listener-scale must be within 0–2, got {self.listener_scale:g}")
         if self.cache is not None and self.cache.exists() and not self.cache.is_dir():
             raise InputError(f"--cache {self.cache} is a file; give a folder")
 
@@ -188,7 +191,8 @@ class Generator:
         if audio not in self._audio_keys:
             self._audio_keys[audio] = hashlib.sha1(audio.read_bytes()).hexdigest()
         h.update(f"{self._audio_keys[audio]}|{seed}|{self.s.temperature}|{self.s.top_k}|"
-                 f"{self.s.words}|{style_tag}|{self._edit_key() if style_tag else ''}".encode())
+                 f"{self.s.words}|{style_tag}|{self._edit_key() if style_tag else ''}"
+                 f"{self._scale_key()}".encode())
         return h.hexdigest()[:20]
 
     def _guidance(self) -> float:
@@ -196,6 +200,16 @@ class Generator:
 
         g = self.s.style_guidance
         return DEFAULT_STYLE_GUIDANCE if g is None else g
+
+    def _scale(self) -> float:
+        from dyadbot.generator.sampling import DEFAULT_LISTENER_SCALE
+
+        a = self.s.listener_scale
+        return DEFAULT_LISTENER_SCALE if a is None else a
+
+    def _scale_key(self) -> str:
+        """The listener scale in a cache key ('' at 1, so older cached motion is found)."""
+        return "" if self._scale() == 1.0 else f"|listener {self._scale()}"
 
     def _strength(self) -> float:
         from dyadbot.generator.engine import DEFAULT_STYLE_STRENGTH
@@ -226,7 +240,8 @@ class Generator:
             if self.s.words and clip.words and any(clip.words):
                 words = [list(w) for w in clip.words] + [None] * (2 - len(clip.words))
                 conv = dataclasses.replace(conv, words=tuple(words))
-            settings = GenerationSettings(SamplingSettings(self.s.temperature, self.s.top_k, seed),
+            settings = GenerationSettings(SamplingSettings(self.s.temperature, self.s.top_k, seed,
+                                                           self._scale()),
                                           style=style, style_guidance=self._guidance(),
                                           style_strength=self._strength())
             t0 = time.perf_counter()

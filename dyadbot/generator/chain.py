@@ -52,6 +52,7 @@ class ChainSampler:
                  guidance: float = 1.0):
         self.model, self.spec, self.sampling = model, model.chain, sampling
         self.rng = sampling.generator()
+        self.temperatures = [sampling.stream_temperature(s) for s in TOKEN_ORDER]
         s = self.spec.block_steps
         self.overlap = int(min(max(overlap, 0), s - 1))
         self.guidance = float(guidance)
@@ -156,7 +157,7 @@ class ChainSampler:
             self.previous = previous  # the step before is the same however the cache is cut
         t = self.n
         samp, rng = self.sampling, self.rng
-        greedy, temperature, top_k = samp.greedy, samp.temperature, samp.top_k
+        greedy, temps, top_k = samp.greedy, self.temperatures, samp.top_k
         vector = self.spec.vector
         previous = (self.codes[t - 1] if vector else self.codes[t - 1].tolist()) if t else None
         current = [None if vector else -1] * N_STREAMS
@@ -175,11 +176,13 @@ class ChainSampler:
                         rows = logits[j, cols].reshape(self.spec.code_dims, -1)
                         if prior is not None:
                             rows = rows + prior[x]
-                        current[x] = (draw_rows(rows, greedy, temperature, top_k, rng)
+                        g = greedy or temps[x] <= 0
+                        current[x] = (draw_rows(rows, g, temps[x], top_k, rng)
                                       if uniform is None else
-                                      draw_rows_at(rows, greedy, temperature, top_k, uniform[x]))
+                                      draw_rows_at(rows, g, temps[x], top_k, uniform[x]))
                     else:
-                        current[x] = draw_with(logits[j, cols], greedy, temperature, top_k, rng)
+                        current[x] = draw_with(logits[j, cols], greedy or temps[x] <= 0, temps[x],
+                                               top_k, rng)
         codes = np.asarray(current, np.int64)
         self.codes[t], self.cond[t] = codes, cond
         self.previous = codes

@@ -14,24 +14,36 @@ import numpy as np
 
 from dyadbot.generator.errors import ConversationError
 
+# the listener's streams are drawn this much cooler than the speaker's (measured: the
+# listener nods more on cue and comes closer to real listeners; decision 30)
+DEFAULT_LISTENER_SCALE = 0.7
+
 
 @dataclass(frozen=True)
 class SamplingSettings:
-    """temperature 0 means greedy; top_k 0 means the whole codebook."""
+    """temperature 0 means greedy; top_k 0 means the whole codebook; the listener's streams
+    are drawn at temperature × listener_scale."""
 
     temperature: float = 1.0
     top_k: int = 0
     seed: int = 0
+    listener_scale: float = DEFAULT_LISTENER_SCALE
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.temperature) or self.temperature < 0:
             raise ConversationError(f"--temperature must be a number >= 0, got {self.temperature}")
+        if not (np.isfinite(self.listener_scale) and 0 <= self.listener_scale <= 2):
+            raise ConversationError(f"--listener-scale must be within 0–2, got {self.listener_scale}")
         if self.top_k < 0:
             raise ConversationError(f"--top-k must be >= 0 (0 = whole codebook), got {self.top_k}")
 
     @property
     def greedy(self) -> bool:
         return self.temperature <= 0 or self.top_k == 1
+
+    def stream_temperature(self, stream: str) -> float:
+        """The temperature one stream (`parts.TOKEN_ORDER` name) is drawn at."""
+        return self.temperature * (self.listener_scale if stream.startswith("listener") else 1.0)
 
     def generator(self) -> np.random.Generator:
         return np.random.default_rng(self.seed)
