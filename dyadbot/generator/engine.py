@@ -302,8 +302,9 @@ class Engine:
         # which no output up to t_b reads
         x = np.pad(x, ((0, 0), (0, max(t_b * w - f_lo, x.shape[1] + (-x.shape[1]) % w)
                                    - x.shape[1]), (0, 0)))
-        # the sampler's branches: the given style (if any), then the conversation's own where
-        # there is none or where guidance needs it as its reference
+        # the sampler's branches: the given style (if any; moved away from the conversation's
+        # own by the style strength), then the conversation's own where there is none or
+        # where guidance needs it as its reference
         styles = [] if self.fixed_style is None else [self.fixed_style]
         strength = float(self.s.style_strength)
         if self.fixed_style is None or self.sampler.branches == 2 or strength != 1.0:
