@@ -83,6 +83,7 @@ def cmd_live(args) -> int:
     from dyadbot.bus.streamer import StreamSettings
     from dyadbot.cli.hardware import fault_after_arg, parse_ports, print_outcome, require_port
     from dyadbot.generator import GenerationSettings, SamplingSettings, load_model
+    from dyadbot.generator.sampling import DEFAULT_LISTENER_SCALE
     from dyadbot.reachy.driver import DAEMON_RATE_HZ
     from dyadbot.seats import seat_keys
     from dyadbot.serial_path import is_daemon_address
@@ -121,7 +122,9 @@ def cmd_live(args) -> int:
                          "(docs/training.md)")
     temperature = number(args.temperature, "--temperature", 0, 100)
     top_k = int(number(args.top_k, "--top-k", 0, 1_000_000))
-    settings = GenerationSettings(SamplingSettings(temperature, top_k, int(args.seed)))
+    scale = (DEFAULT_LISTENER_SCALE if args.listener_scale is None
+             else number(args.listener_scale, "--listener-scale", 0, 2))
+    settings = GenerationSettings(SamplingSettings(temperature, top_k, int(args.seed), scale))
     source = _source(args)
     model = load_model(model_dir)
 
@@ -202,6 +205,9 @@ def register(sub) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--temperature", default="1.0")
     p.add_argument("--top-k", default="0")
+    p.add_argument("--listener-scale", default=None, metavar="S",
+                   help="draw the listener's streams at --temperature × S (0–2; default: the "
+                        "generator's, docs/generator.md \"Sampling\")")
     p.add_argument("--delay-ms", default=None,
                    help="playout delay, sound → its motion (default: what the model needs + 50 ms)")
     p.add_argument("--duration", default=None, help="stop (ease to rest) after this many seconds")
