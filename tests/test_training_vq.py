@@ -131,7 +131,10 @@ def test_one_level_tokenizer_keeps_the_plain_state():
 
 @pytest.fixture(scope="module")
 def trained_residual(tmp_path_factory):
-    cfg = load_config("tiny", ["vq.optim.steps=300", "val_every=300", "ckpt_every=300",
+    """600 steps: at 300 the residual levels had barely started to help on a fresh install of
+    2026-12-18 (held-out ratio 0.605 → 0.597 → 0.596, on the edge of the 3 % below; at 600:
+    0.353 → 0.277 → 0.270)."""
+    cfg = load_config("tiny", ["vq.optim.steps=600", "val_every=600", "ckpt_every=600",
                                "vq.levels=3"])
     clips = toy_clips(5, 8.0, seed=10, audio=False)
     run_dir = tmp_path_factory.mktemp("rvq") / "speaker_body"
