@@ -1,6 +1,6 @@
 """Generated speaker against the real BEAT2 talker, part by part (issue: lively, no jitter).
 
-    python bench/liveliness_beat2.py [--model DIR ...] [--seeds 3] [--temperature 1] [--top-k 0]
+    python bench/liveliness_beat2.py [--model DIR ...] [--seeds 3] [--temperature 1] [--top-k 0] [--listener-scale S]
                                      [--smooth SIGMA] [--style-from WAV [--style-guidance G] [--style-strength A]]
 
 Generates both people's motion from the real BEAT2 recording in ../shared/data/beat2_scott
@@ -15,6 +15,7 @@ The BEAT2 clip is never part of the project; without it this prints one line and
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -31,6 +32,8 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--temperature", type=float, default=1.0)
     ap.add_argument("--top-k", type=int, default=0)
+    ap.add_argument("--listener-scale", type=float, default=None,
+                    help="the listener's streams at temperature × S (default: the generator's)")
     ap.add_argument("--smooth", type=float, default=None,
                     help="output smoothing sigma in frames (default: the engine's own, 2; 0 = off)")
     ap.add_argument("--style-from", metavar="WAV", help="an emotion edit: the style of this recording")
@@ -61,7 +64,10 @@ def main() -> int:
         style = style_vector(model, args.style_from) if args.style_from else None
         rows = []
         for seed in range(args.seeds):
-            s = GenerationSettings(SamplingSettings(args.temperature, args.top_k, seed),
+            sampling = SamplingSettings(args.temperature, args.top_k, seed)
+            if args.listener_scale is not None:
+                sampling = dataclasses.replace(sampling, listener_scale=args.listener_scale)
+            s = GenerationSettings(sampling,
                                    smooth_sigma=args.smooth, style=style,
                                    style_guidance=args.style_guidance if args.style_from else 1.0,
                                    style_strength=args.style_strength)
@@ -70,7 +76,8 @@ def main() -> int:
             got = pooled_liveliness([(np.asarray(m.poses[0, :n]), m.fps, np.asarray(m.speaking[0, :n]))])
             rows.append(ratio(got, ref))
         smooth = "default" if args.smooth is None else f"{args.smooth:g}"
-        print(f"{folder}  (temperature {args.temperature:g}, top-k {args.top_k}, smoothing "
+        print(f"{folder}  (temperature {args.temperature:g}, top-k {args.top_k}, listener scale "
+              f"{'default' if args.listener_scale is None else f'{args.listener_scale:g}'}, smoothing "
               f"{smooth}, {args.seeds} seeds; "
               + (f"style from {args.style_from}, guidance {args.style_guidance:g}, "
                  f"strength {args.style_strength:g}; "
