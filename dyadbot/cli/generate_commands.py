@@ -50,20 +50,17 @@ def _settings(args, model):
     settings = GenerationSettings(sampling=sampling, style=style,
                                   variance=not getattr(args, "no_variance", False),
                                   voice=not getattr(args, "keep_voice", False))
-    guidance = getattr(args, "style_guidance", None)
-    if guidance is not None:
+    # the edit's two knobs: each needs a style to push towards and its own range
+    for flag, field, problem_of in (("--style-guidance", "style_guidance", guidance_problem),
+                                    ("--style-strength", "style_strength", strength_problem)):
+        value = getattr(args, field, None)
+        if value is None:
+            continue
         if not args.style_from:
-            raise InputError("--style-guidance needs --style-from WAV (the style to push towards)")
-        if problem := guidance_problem(guidance):
-            raise InputError(f"--style-guidance {problem}")
-        settings = dataclasses.replace(settings, style_guidance=float(guidance))
-    strength = getattr(args, "style_strength", None)
-    if strength is not None:
-        if not args.style_from:
-            raise InputError("--style-strength needs --style-from WAV (the style to move towards)")
-        if problem := strength_problem(strength):
-            raise InputError(f"--style-strength {problem}")
-        settings = dataclasses.replace(settings, style_strength=float(strength))
+            raise InputError(f"{flag} needs --style-from WAV (the style to push towards)")
+        if problem := problem_of(value):
+            raise InputError(f"{flag} {problem}")
+        settings = dataclasses.replace(settings, **{field: float(value)})
     return settings
 
 

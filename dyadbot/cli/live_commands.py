@@ -83,7 +83,7 @@ def cmd_live(args) -> int:
     from dyadbot.bus.streamer import StreamSettings
     from dyadbot.cli.hardware import fault_after_arg, parse_ports, print_outcome, require_port
     from dyadbot.generator import GenerationSettings, SamplingSettings, load_model
-    from dyadbot.generator.sampling import DEFAULT_LISTENER_SCALE
+    from dyadbot.generator.sampling import DEFAULT_LISTENER_SCALE, MAX_LISTENER_SCALE
     from dyadbot.reachy.driver import DAEMON_RATE_HZ
     from dyadbot.seats import seat_keys
     from dyadbot.serial_path import is_daemon_address
@@ -123,7 +123,7 @@ def cmd_live(args) -> int:
     temperature = number(args.temperature, "--temperature", 0, 100)
     top_k = int(number(args.top_k, "--top-k", 0, 1_000_000))
     scale = (DEFAULT_LISTENER_SCALE if args.listener_scale is None
-             else number(args.listener_scale, "--listener-scale", 0, 2))
+             else number(args.listener_scale, "--listener-scale", 0, MAX_LISTENER_SCALE))
     settings = GenerationSettings(SamplingSettings(temperature, top_k, int(args.seed), scale))
     source = _source(args)
     model = load_model(model_dir)

@@ -80,6 +80,7 @@ class EvalSettings:
         if self.edit_clips < 0:
             raise InputError(f"--edit-clips must be >= 0, got {self.edit_clips}")
         from dyadbot.generator.engine import guidance_problem, strength_problem
+        from dyadbot.generator.sampling import listener_scale_problem
 
         if self.style_guidance is not None and (problem := guidance_problem(self.style_guidance)):
             raise InputError(f"--style-guidance {problem}")
@@ -89,8 +90,8 @@ class EvalSettings:
             raise InputError(f"--max-clips must be >= 1, got {self.max_clips}")
         if self.temperature < 0:
             raise InputError(f"--temperature must be >= 0, got {self.temperature:g}")
-        if self.listener_scale is not None and not 0 <= self.listener_scale <= 2:
-            raise InputError(f"--listener-scale must be within 0–2, got {self.listener_scale:g}")
+        if self.listener_scale is not None and (problem := listener_scale_problem(self.listener_scale)):
+            raise InputError(f"--listener-scale {problem}")
         if self.cache is not None and self.cache.exists() and not self.cache.is_dir():
             raise InputError(f"--cache {self.cache} is a file; give a folder")
 

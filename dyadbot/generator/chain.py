@@ -52,7 +52,9 @@ class ChainSampler:
                  guidance: float = 1.0):
         self.model, self.spec, self.sampling = model, model.chain, sampling
         self.rng = sampling.generator()
+        # per stream: its temperature, and whether it is drawn greedily (worked out once)
         self.temperatures = [sampling.stream_temperature(s) for s in TOKEN_ORDER]
+        self.greedy = [sampling.greedy or t <= 0 for t in self.temperatures]
         s = self.spec.block_steps
         self.overlap = int(min(max(overlap, 0), s - 1))
         self.guidance = float(guidance)
@@ -157,14 +159,14 @@ class ChainSampler:
             self.previous = previous  # the step before is the same however the cache is cut
         t = self.n
         samp, rng = self.sampling, self.rng
-        greedy, temps, top_k = samp.greedy, self.temperatures, samp.top_k
+        greedy, temps, top_k = self.greedy, self.temperatures, samp.top_k
         vector = self.spec.vector
         previous = (self.codes[t - 1] if vector else self.codes[t - 1].tolist()) if t else None
         current = [None if vector else -1] * N_STREAMS
         cond = np.asarray(cond, np.float32).reshape(self.branches, -1)
         row = np.ascontiguousarray(cond[:, None])  # (B, 1, d)
         prior = self._prior()
-        uniform = None if greedy else self._uniforms()
+        uniform = None if samp.greedy else self._uniforms()
         for i, st in enumerate(self.spec.stages):
             for group, draws in self.plans[i]:
                 toks = [self._token(st, k, previous, current) for k in group]
@@ -176,13 +178,11 @@ class ChainSampler:
                         rows = logits[j, cols].reshape(self.spec.code_dims, -1)
                         if prior is not None:
                             rows = rows + prior[x]
-                        g = greedy or temps[x] <= 0
-                        current[x] = (draw_rows(rows, g, temps[x], top_k, rng)
+                        current[x] = (draw_rows(rows, greedy[x], temps[x], top_k, rng)
                                       if uniform is None else
-                                      draw_rows_at(rows, g, temps[x], top_k, uniform[x]))
+                                      draw_rows_at(rows, greedy[x], temps[x], top_k, uniform[x]))
                     else:
-                        current[x] = draw_with(logits[j, cols], greedy or temps[x] <= 0, temps[x],
-                                               top_k, rng)
+                        current[x] = draw_with(logits[j, cols], greedy[x], temps[x], top_k, rng)
         codes = np.asarray(current, np.int64)
         self.codes[t], self.cond[t] = codes, cond
         self.previous = codes

@@ -17,6 +17,13 @@ from dyadbot.generator.errors import ConversationError
 # the listener's streams are drawn this much cooler than the speaker's (measured: the
 # listener nods more on cue and comes closer to real listeners; decision 30)
 DEFAULT_LISTENER_SCALE = 0.7
+MAX_LISTENER_SCALE = 2.0
+
+
+def listener_scale_problem(s: float) -> str | None:
+    """Why `s` cannot be a listener scale (one line), or None (sampling, evaluate, live)."""
+    ok = np.isfinite(s) and 0 <= s <= MAX_LISTENER_SCALE
+    return None if ok else f"must be within 0–{MAX_LISTENER_SCALE:g}, got {s:g}"
 
 
 @dataclass(frozen=True)
@@ -32,8 +39,8 @@ class SamplingSettings:
     def __post_init__(self) -> None:
         if not np.isfinite(self.temperature) or self.temperature < 0:
             raise ConversationError(f"--temperature must be a number >= 0, got {self.temperature}")
-        if not (np.isfinite(self.listener_scale) and 0 <= self.listener_scale <= 2):
-            raise ConversationError(f"--listener-scale must be within 0–2, got {self.listener_scale}")
+        if problem := listener_scale_problem(self.listener_scale):
+            raise ConversationError(f"--listener-scale {problem}")
         if self.top_k < 0:
             raise ConversationError(f"--top-k must be >= 0 (0 = whole codebook), got {self.top_k}")
 
