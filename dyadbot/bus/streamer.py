@@ -34,6 +34,7 @@ from dyadbot.bus.timerslack import request_realtime, tighten_timer_slack
 from dyadbot.bus.tracking import TrackingWatchdog, tracking_limits
 
 FAULT_MIN_READS = 3  # a persistent read fault also needs this many failed ticks in a row
+DIAGNOSIS_ATTEMPTS = 5  # reads of a faulted servo's state before its cause is called unknown
 
 
 @dataclass(frozen=True)
@@ -466,12 +467,16 @@ class RobotStreamer:
     def _tracking_fault(self, j: int, error: float) -> str:
         """The tracking watchdog's verdict on joint `j`, with the likely cause read from it."""
         sid = self.ids[j]
-        torque, _ = self.bus.read(sid, "torque_enable", attempts=2)
+        # a diagnosis, not a tick: worth a few tries on a bus that a busy host answers late
+        torque, _ = self.bus.read(sid, "torque_enable", attempts=DIAGNOSIS_ATTEMPTS)
         if watchdog.read(self.bus, sid) == watchdog.TRIPPED:
             cause = (f"its Bus Watchdog stopped it: no instruction reached it for "
                      f"{self.settings.bus_watchdog_s:g} s (this machine starved the control loop?)")
         elif torque == 0:
             cause = "its torque is off (turned off by another program on the bus, or its power dipped)"
+        elif torque is None:
+            cause = ("it did not answer a read of its torque state (its power dipped, or another "
+                     "program is using the bus)")
         else:
             cause = "it is held, blocked or overloaded, or another program is moving it"
         return (f"{self.name} joint {self.jm.names[j]!r} (servo {sid}) stayed {error:.2f} rad from its "
