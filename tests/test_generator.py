@@ -421,3 +421,15 @@ def test_rewritten_graphs_generate_the_same_bytes(model, tiny_model, tmp_path, c
         wins = [w for k in range(0, audio.shape[1], 2000) for w in s.push(audio[:, k:k + 2000])]
         streamed.append(np.concatenate([w.features for w in wins + s.finish()], axis=1))
     np.testing.assert_array_equal(*streamed)
+
+
+def test_listeners_are_smoothed_wider_offline_and_not_at_all_live_or_when_smoothing_is_off(model):
+    """Exact mode: speaking frames σ 2.5, listening frames σ 4 (the wider one sets the hold);
+    a given smooth_sigma covers both unless the listener's is given too; live smooths nothing."""
+    from dyadbot.generator.modes import CAUSAL
+
+    assert Engine(model, settings()).smoother.hold == 8
+    assert Engine(model, settings(smooth_sigma=0)).smoother.hold == 0
+    assert Engine(model, settings(smooth_sigma=2.0)).smoother.hold == 4
+    assert Engine(model, settings(smooth_sigma=0, listener_smooth_sigma=3.0)).smoother.hold == 6
+    assert Engine(model, settings(), mode=CAUSAL).smoother.hold == 0

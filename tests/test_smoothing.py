@@ -8,15 +8,17 @@ import pytest
 from dyadbot.generator.smoothing import WindowSmoother, gaussian_weights
 
 
-def _run(x: np.ndarray, sizes: list[int], sigma: float = 2.0, cols=(0, 3)) -> tuple[np.ndarray, list[int]]:
-    """Feed (2, T, W) features in windows of `sizes` (cycled); return the output and how
-    many frames came back after each push."""
-    sm = WindowSmoother(sigma, cols, x.shape[2])
+def _run(x: np.ndarray, sizes: list[int], sigma: float = 2.0, cols=(0, 3), listener_sigma=None,
+         speaking=None) -> tuple[np.ndarray, list[int]]:
+    """Feed (2, T, W) features (and (2, T) speaking flags, default nobody) in windows of
+    `sizes` (cycled); return the output and how many frames came back after each push."""
+    sm = WindowSmoother(sigma, cols, x.shape[2], listener_sigma)
+    speaking = np.zeros(x.shape[:2], bool) if speaking is None else speaking
     out, back, f, k = [], [], 0, 0
     T = x.shape[1]
     while f < T:
         n = min(sizes[k % len(sizes)], T - f)
-        sm.push(x[:, f:f + n], np.zeros((2, n), bool), np.zeros(n, np.int64))
+        sm.push(x[:, f:f + n], speaking[:, f:f + n], np.zeros(n, np.int64))
         got = sm.take(final=False)
         back.append(0 if got is None else got[1].shape[1])
         if got is not None:
@@ -73,3 +75,63 @@ def test_sigma_zero_passes_through():
 def test_bad_sigma_is_refused(sigma):
     with pytest.raises(ValueError, match="sigma"):
         WindowSmoother(sigma, (0, 1), 1)
+    with pytest.raises(ValueError, match="sigma"):
+        WindowSmoother(1.0, (0, 1), 1, listener_sigma=sigma)
+
+
+def _turns(T: int) -> np.ndarray:
+    """Person 0 talks in the first half, person 1 in the second."""
+    speaking = np.zeros((2, T), bool)
+    speaking[0, : T // 2], speaking[1, T // 2:] = True, True
+    return speaking
+
+
+def test_a_listener_is_smoothed_more_than_a_speaker():
+    """Listening frames get the wider Gaussian (the listener's wobble goes), speaking frames
+    the speaker's; each person switches with the turns."""
+    T = 600
+    noise = np.random.default_rng(3).normal(size=(2, T, 1)).astype(np.float32)
+    speaking = _turns(T)
+    y, _ = _run(noise, [4], sigma=2.5, cols=(0, 1), listener_sigma=4.0, speaking=speaking)
+    same, _ = _run(noise, [4], sigma=2.5, cols=(0, 1))
+    wide, _ = _run(noise, [4], sigma=4.0, cols=(0, 1))
+    edge = 20  # frames either side of the turn change blend the two
+    for p in range(2):
+        talk, listen = np.flatnonzero(speaking[p]), np.flatnonzero(~speaking[p])
+        talk, listen = talk[(np.abs(talk - T // 2) > edge)], listen[(np.abs(listen - T // 2) > edge)]
+        np.testing.assert_allclose(y[p, talk], same[p, talk], atol=1e-6)
+        np.testing.assert_allclose(y[p, listen], wide[p, listen], atol=1e-6)
+        assert np.std(np.diff(y[p, listen, 0])) < 0.7 * np.std(np.diff(y[p, talk, 0]))
+
+
+def test_a_turn_change_is_blended_not_a_step():
+    """At the turn change each frame lies between the two smoothings, moving from one to the
+    other over the listener Gaussian's reach."""
+    T = 200
+    x = np.random.default_rng(4).normal(size=(2, T, 1)).astype(np.float32)
+    speaking = _turns(T)
+    y, _ = _run(x, [7], sigma=2.5, cols=(0, 1), listener_sigma=4.0, speaking=speaking)
+    same, _ = _run(x, [7], sigma=2.5, cols=(0, 1))
+    wide, _ = _run(x, [7], sigma=4.0, cols=(0, 1))
+    near = slice(T // 2 - 8, T // 2 + 8)
+    lo, hi = np.minimum(same[:, near], wide[:, near]), np.maximum(same[:, near], wide[:, near])
+    assert np.all(y[:, near] >= lo - 1e-6) and np.all(y[:, near] <= hi + 1e-6)
+    share = (y[0, near, 0] - same[0, near, 0]) / (wide[0, near, 0] - same[0, near, 0])
+    assert share[0] < 0.1 and share[-1] > 0.9 and 0.2 < share[8] < 0.8  # person 0 starts listening
+
+
+def test_two_sigmas_do_not_change_a_byte_between_windowings_and_hold_the_wider():
+    x = np.random.default_rng(5).normal(size=(2, 300, 4)).astype(np.float32)
+    speaking = _turns(300)
+    a, _ = _run(x, [4], sigma=2.5, listener_sigma=4.0, speaking=speaking)
+    b, back = _run(x, [1, 9, 3, 40], sigma=2.5, listener_sigma=4.0, speaking=speaking)
+    assert a.tobytes() == b.tobytes()
+    assert WindowSmoother(2.5, (0, 3), 4, 4.0).hold == 8 == WindowSmoother(4.0, (0, 3), 4, 2.5).hold
+    assert back[0] == 0 and sum(back) == 300 - 8  # the last `hold` frames come at the end
+
+
+def test_the_default_listener_sigma_is_the_speakers():
+    x = np.random.default_rng(6).normal(size=(2, 100, 2)).astype(np.float32)
+    a, _ = _run(x, [5], sigma=2.0, speaking=_turns(100))
+    b, _ = _run(x, [5], sigma=2.0)
+    assert a.tobytes() == b.tobytes()

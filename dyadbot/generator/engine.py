@@ -83,6 +83,9 @@ class GenerationSettings:
     # Gaussian smoothing of the body and hands, in frames (0: off; None: the engine mode's
     # default, `Mode.smooth_sigma`); frames wait ceil(2·sigma) more (generator.smoothing)
     smooth_sigma: float | None = None
+    # the same for a person's listening frames (None: the mode's `listener_smooth_sigma`,
+    # or `smooth_sigma` where that is given and this is not)
+    listener_smooth_sigma: float | None = None
     # scale body and hand motion by the model's calibrated variance gains, if it has them
     # (generator.variance; `dyadbot variance`); False: the decoders' own output
     variance: bool = True
@@ -162,7 +165,11 @@ class Engine:
         self.flags = FrameBuffer((2,), bool)
         self.final = [FrameBuffer((self.width,)) for _ in range(2)]
         sigma = mode.smooth_sigma if self.s.smooth_sigma is None else float(self.s.smooth_sigma)
-        self.smoother = WindowSmoother(sigma, (0, self.spans["hands"][1]), self.width)
+        if self.s.listener_smooth_sigma is not None:
+            listener_sigma = float(self.s.listener_smooth_sigma)
+        else:
+            listener_sigma = mode.listener_smooth_sigma if self.s.smooth_sigma is None else sigma
+        self.smoother = WindowSmoother(sigma, (0, self.spans["hands"][1]), self.width, listener_sigma)
         self.tracker = RoleTracker(self.s.min_turn_steps)
         self.roles: list[int] = []
         self.cond: dict[int, np.ndarray] = {}

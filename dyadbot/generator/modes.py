@@ -28,6 +28,9 @@ class Mode:
     # Gaussian smoothing of body and hands when the settings leave it None, in frames:
     # exact 2.5 (docs/evaluation.md "Smoothing"); causal 0, live keeps its latency
     smooth_sigma: float
+    # the same for a person's listening frames: exact 4 (docs/evaluation.md "A calmer
+    # listener"); causal 0
+    listener_smooth_sigma: float
 
     def chunk_steps(self, asked: int) -> int:
         """Most steps per graph call. Causal: one, so each step's conditioning, speaker and
@@ -67,5 +70,5 @@ class Mode:
         return not self.causal
 
 
-EXACT = Mode("exact", causal=False, smooth_sigma=2.5)
-CAUSAL = Mode("causal", causal=True, smooth_sigma=0.0)
+EXACT = Mode("exact", causal=False, smooth_sigma=2.5, listener_smooth_sigma=4.0)
+CAUSAL = Mode("causal", causal=True, smooth_sigma=0.0, listener_smooth_sigma=0.0)

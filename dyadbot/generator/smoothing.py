@@ -7,7 +7,15 @@ of `sigma` frames over the 6D body and hand columns takes that out and keeps the
 on the real BEAT2 talker, the engine's sigma 2.5 brought the head's jitter ratio from 1.54
 to 1.20 and cost 0.03 of its std ratio. The jaw and expressions are left alone (lip sync).
 
-The filter is centred, so a frame leaves `hold` = ceil(2·sigma) frames after it arrived;
+A listener gets a wider Gaussian (`listener_sigma`, the exact mode's 4 frames): the generated
+listener's head wobbles at about twice a real listener's speed/std, and its wobbles were most
+of its detected nods; at 4 frames its phrase-end nods stay and the wobble goes (nod lift
+1.15 → 1.46, docs/evaluation.md "A calmer listener"). Which Gaussian a frame gets follows
+that person's speaking flags, blended over the listener Gaussian's reach so that a turn
+change is not a step.
+
+The filter is centred, so a frame leaves `hold` = ceil(2·sigma) frames after it arrived
+(the wider of the two Gaussians);
 frames before the first and after the last repeat the edge frame. Every output frame is
 the same weighted sum of the same input frames however the input is split into windows,
 so streaming gives the offline bytes.
@@ -32,14 +40,27 @@ def gaussian_weights(sigma: float) -> np.ndarray:
     return (w / w.sum()).astype(np.float32)
 
 
-class WindowSmoother:
-    """Smooths columns [a, b) of (2, n, width) window features; the rest passes through."""
+def _centred(w: np.ndarray, n: int) -> np.ndarray:
+    """`w` padded with zeros on both sides to n (odd) weights."""
+    pad = (n - len(w)) // 2
+    return np.pad(w, (pad, pad))
 
-    def __init__(self, sigma: float, columns: tuple[int, int], width: int):
-        if not math.isfinite(sigma) or sigma < 0:
-            raise ValueError(f"smoothing sigma must be >= 0 frames, got {sigma}")
-        self.w = gaussian_weights(sigma)
-        self.hold = len(self.w) // 2
+
+class WindowSmoother:
+    """Smooths columns [a, b) of (2, n, width) window features; the rest passes through.
+    A person's listening frames get `listener_sigma` (None: the same `sigma`)."""
+
+    def __init__(self, sigma: float, columns: tuple[int, int], width: int,
+                 listener_sigma: float | None = None):
+        listener_sigma = sigma if listener_sigma is None else listener_sigma
+        for x in (sigma, listener_sigma):
+            if not math.isfinite(x) or x < 0:
+                raise ValueError(f"smoothing sigma must be >= 0 frames, got {x}")
+        w, wl = gaussian_weights(sigma), gaussian_weights(listener_sigma)
+        n = max(len(w), len(wl))
+        self.w, self.wl = _centred(w, n), _centred(wl, n)
+        self.two = listener_sigma != sigma
+        self.hold = n // 2
         self.a, self.b = columns
         self.feats = FrameBuffer((2, width))
         self.speaking = FrameBuffer((2,), bool)
@@ -66,10 +87,17 @@ class WindowSmoother:
             src = self.feats.get(lo, hi)[:, :, self.a:self.b]
             rows = np.arange(a, end)
             acc = np.zeros((end - a, *src.shape[1:]), np.float32)
-            for j, wj in enumerate(self.w):
+            if self.two:  # the listener's Gaussian, and how much each frame is listening
+                acc_l = np.zeros_like(acc)
+                listening = ~self.speaking.get(lo, hi)  # (frames, 2)
+                share = np.zeros((end - a, 2, 1), np.float32)
+            for j, (wj, wl) in enumerate(zip(self.w, self.wl, strict=True)):
                 idx = np.clip(rows + j - h, 0, last) - lo
                 acc += wj * src[idx]
-            x[:, :, self.a:self.b] = acc
+                if self.two:
+                    acc_l += wl * src[idx]
+                    share[:, :, 0] += wl * listening[idx]
+            x[:, :, self.a:self.b] = acc + share * (acc_l - acc) if self.two else acc
         out = (a, np.swapaxes(x, 0, 1).copy(), self.speaking.get(a, end).T.copy(),
                self.speaker.get(a, end).copy())
         self.emitted = end
