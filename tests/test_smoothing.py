@@ -86,15 +86,22 @@ def _turns(T: int) -> np.ndarray:
     return speaking
 
 
+def _against_one_sigma(x: np.ndarray, sizes: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """`x` through σ 2.5 with σ 4 for listeners over `_turns`, then through σ 2.5 and σ 4 alone."""
+    speaking = _turns(x.shape[1])
+    y, _ = _run(x, sizes, sigma=2.5, cols=(0, 1), listener_sigma=4.0, speaking=speaking)
+    same, _ = _run(x, sizes, sigma=2.5, cols=(0, 1))
+    wide, _ = _run(x, sizes, sigma=4.0, cols=(0, 1))
+    return y, same, wide
+
+
 def test_a_listener_is_smoothed_more_than_a_speaker():
     """Listening frames get the wider Gaussian (the listener's wobble goes), speaking frames
     the speaker's; each person switches with the turns."""
     T = 600
     noise = np.random.default_rng(3).normal(size=(2, T, 1)).astype(np.float32)
     speaking = _turns(T)
-    y, _ = _run(noise, [4], sigma=2.5, cols=(0, 1), listener_sigma=4.0, speaking=speaking)
-    same, _ = _run(noise, [4], sigma=2.5, cols=(0, 1))
-    wide, _ = _run(noise, [4], sigma=4.0, cols=(0, 1))
+    y, same, wide = _against_one_sigma(noise, [4])
     edge = 20  # frames either side of the turn change blend the two
     for p in range(2):
         talk, listen = np.flatnonzero(speaking[p]), np.flatnonzero(~speaking[p])
@@ -109,10 +116,7 @@ def test_a_turn_change_is_blended_not_a_step():
     other over the listener Gaussian's reach."""
     T = 200
     x = np.random.default_rng(4).normal(size=(2, T, 1)).astype(np.float32)
-    speaking = _turns(T)
-    y, _ = _run(x, [7], sigma=2.5, cols=(0, 1), listener_sigma=4.0, speaking=speaking)
-    same, _ = _run(x, [7], sigma=2.5, cols=(0, 1))
-    wide, _ = _run(x, [7], sigma=4.0, cols=(0, 1))
+    y, same, wide = _against_one_sigma(x, [7])
     near = slice(T // 2 - 8, T // 2 + 8)
     lo, hi = np.minimum(same[:, near], wide[:, near]), np.maximum(same[:, near], wide[:, near])
     assert np.all(y[:, near] >= lo - 1e-6) and np.all(y[:, near] <= hi + 1e-6)
