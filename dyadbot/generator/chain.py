@@ -17,7 +17,9 @@ plus — where the model has one — its transition prior's logits given the str
 code (the conversation's previous step; BOS where there is none). A model with a copula
 (decision 27) draws a step's numbers together: one standard normal per number at the start
 of the step, turned into correlated uniforms by its copula graph, and each number takes the
-level where its cumulative probability passes its uniform.
+level where its cumulative probability passes its uniform. A model with a mixture head
+(decision 32) first picks one of K components of a stream from its mixture logits and then
+draws the numbers from that component's.
 """
 
 from __future__ import annotations
@@ -25,7 +27,13 @@ from __future__ import annotations
 import numpy as np
 
 from dyadbot.generator.model import GeneratorModel, StageSpec
-from dyadbot.generator.sampling import SamplingSettings, draw_rows, draw_rows_at, draw_with
+from dyadbot.generator.sampling import (
+    SamplingSettings,
+    component_rows,
+    draw_rows,
+    draw_rows_at,
+    draw_with,
+)
 from dyadbot.modelformat.parts import TOKEN_ORDER
 from dyadbot.modelformat.step_cache import STACKED, cache_names
 
@@ -175,7 +183,7 @@ class ChainSampler:
                                     row if n == 1 else np.repeat(row, n, axis=1))
                 for j, x, cols in draws:
                     if vector:
-                        rows = logits[j, cols].reshape(self.spec.code_dims, -1)
+                        rows = self._numbers(logits[j, cols], x, greedy[x], temps[x])
                         if prior is not None:
                             rows = rows + prior[x]
                         current[x] = (draw_rows(rows, greedy[x], temps[x], top_k, rng)
@@ -188,6 +196,15 @@ class ChainSampler:
         self.previous = codes
         self.n += 1
         return codes
+
+    def _numbers(self, row: np.ndarray, x: int, greedy: bool, temperature: float) -> np.ndarray:
+        """One vector stream's (D, L) number logits from its logit columns: the columns
+        themselves, or with a mixture head (decision 32) those of one component, picked from
+        the mixture logits at the stream's temperature (greedy: the likeliest)."""
+        d = self.spec.code_dims
+        if not self.spec.mixture:
+            return row.reshape(d, -1)
+        return component_rows(row, self.spec.code_mixture, d, greedy, temperature, self.rng)
 
     def _prior(self) -> np.ndarray | None:
         """(5, D, L) transition logits given the previous step's codes, or None."""

@@ -73,14 +73,22 @@ class ChainSpec:
     code_dims: int = 1  # numbers per code: 1, or D for FSQ vector codes (decision 26)
     prior_graph: str | None = None  # vector codes: the transition-prior graph, if any
     copula_graph: str | None = None  # vector codes: the copula graph (decision 27), if any
+    code_mixture: int = 1  # vector codes: components of the mixture head (decision 32)
 
     @property
     def vector(self) -> bool:
         return self.code_dims > 1
 
     @property
+    def mixture(self) -> bool:
+        return self.code_mixture > 1
+
+    @property
     def widths(self) -> tuple[int, ...]:
-        """Logit columns of each stream: its codebook, or D numbers × levels."""
+        """Logit columns of each stream: its codebook, or D numbers × levels, or with a
+        mixture head K × (1 + D × levels): per component its mixture logit, then its numbers'."""
+        if self.mixture:
+            return tuple(self.code_mixture * (1 + self.code_dims * k) for k in self.sizes)
         return tuple(self.code_dims * k for k in self.sizes)
 
     @property
@@ -286,7 +294,7 @@ def _chain_spec(t: dict) -> ChainSpec:
         int(cache["n_layers"]), int(cache["n_heads"]), int(cache["head_dim"]), tuple(stages),
         int(t["lookahead_frames"]), int(t["audio_receptive_field_frames"]), style_ctx,
         int(cond["style_dim"]), tuple(t.get("identities") or ()), int(t.get("code_dims", 1)),
-        t["graphs"].get("prior"), t["graphs"].get("copula"))
+        t["graphs"].get("prior"), t["graphs"].get("copula"), int(t.get("code_mixture", 1)))
 
 
 def _session(path: Path, threads: int, fixed_dims: dict[str, int] | None = None):

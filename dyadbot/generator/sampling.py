@@ -109,3 +109,13 @@ def draw_rows_at(logits: np.ndarray, greedy: bool, temperature: float, top_k: in
     np.cumsum(z, axis=1, out=z)
     u = np.asarray(uniform, np.float64) * z[:, -1]
     return np.minimum((z <= u[:, None]).sum(axis=1), n - 1).astype(np.int64)
+
+
+def component_rows(row: np.ndarray, components: int, dims: int, greedy: bool,
+                   temperature: float, rng: np.random.Generator) -> np.ndarray:
+    """A mixture head's packed (K·(1 + D·L),) logits of one stream (decision 32) → the (D, L)
+    number logits of one component, picked by `draw_with` from the K mixture logits (greedy:
+    the likeliest): the numbers are then drawn from that component alone, never between two."""
+    packed = row.reshape(components, -1)
+    k = draw_with(packed[:, 0], greedy, temperature, 0, rng)
+    return packed[k, 1:].reshape(dims, -1)

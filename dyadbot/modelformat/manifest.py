@@ -1,8 +1,9 @@
 """manifest.json of a model directory: what the runtime needs to know about the ONNX graphs.
 
 Keys (format "dyadbot.model/1"; format_version 2 where a stream's code is a vector of FSQ
-level indices, `code_dims` > 1 — decision 26 — so a dyadbot that reads only version 1
-refuses it in one line instead of misreading it; one-code models stay version 1):
+level indices, `code_dims` > 1 — decision 26 — and 3 where the transformer draws them from
+a mixture head, `transformer.code_mixture` > 1 — decision 32 — so an older dyadbot refuses
+it in one line instead of misreading it; one-code models stay version 1):
     format, format_version, created_with
     fps, window (frames per token), n_expr
     token_layout     {"order": [...], "tokens_per_step": 5, "frames_per_step": window}
@@ -32,8 +33,9 @@ from dyadbot.atomic import atomic_output
 from dyadbot.errors import InputError
 
 FORMAT = "dyadbot.model/1"
-FORMAT_VERSION = 2  # the newest this dyadbot reads and writes
+FORMAT_VERSION = 3  # the newest this dyadbot reads and writes
 VECTOR_CODES_VERSION = 2  # the version that brought vector (FSQ) codes
+MIXTURE_VERSION = 3  # the version that brought mixture heads for them (decision 32)
 MANIFEST_FILE = "manifest.json"
 
 
@@ -62,6 +64,8 @@ class Manifest:
     @property
     def format_version(self) -> int:
         """The oldest format version that describes this model."""
+        if int((self.transformer or {}).get("code_mixture", 1)) > 1:
+            return MIXTURE_VERSION
         return VECTOR_CODES_VERSION if any(d > 1 for d in self.code_dims.values()) else 1
 
     def to_dict(self) -> dict:

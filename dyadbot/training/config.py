@@ -165,6 +165,9 @@ class TransformerConfig:
     # codes. Makes the model lean on the audio rather than copy its own history (0: off,
     # as every shipped model was trained)
     token_noise: float = 0.0
+    # vector codes only: each stream's step drawn from a mixture of this many factorised
+    # components (decision 32); 1: one factorised distribution, as decision 26
+    code_mixture: int = 1
     optim: OptimConfig = field(default_factory=lambda: OptimConfig(steps=1500, lr=3e-4,
                                                                   weight_decay=0.01, warmup=100))
 
@@ -177,6 +180,8 @@ class TransformerConfig:
                  f"transformer.d_model ({self.d_model}) must be divisible by n_heads ({self.n_heads})")
         _require(0 <= self.dropout < 1, "transformer.dropout must be in [0, 1)")
         _require(0 <= self.token_noise < 1, "transformer.token_noise must be in [0, 1)")
+        _require(1 <= self.code_mixture <= 64,
+                 f"transformer.code_mixture must be in 1..64, got {self.code_mixture}")
         _require(self.audio_lookahead >= -16, "transformer.audio_lookahead must be >= -16")
         _features(self.features, "transformer.features")
         self.optim.check("transformer.optim")

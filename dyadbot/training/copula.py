@@ -10,7 +10,9 @@ u = F(level − 1) + v · p(level) with v uniform, turns it into a normal score 
 takes the correlation of the scores across a stream's numbers. Sampling then draws one
 standard normal per number, correlates them with the correlation's Cholesky factor L and
 draws each number at the uniform Φ(L z): each number keeps exactly its model distribution,
-and together they move the way the model's errors do.
+and together they move the way the model's errors do. With a mixture head (decision 32)
+the transform is taken under the component likeliest to have made each code, the one a
+draw of that code would have picked.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from collections.abc import Mapping
 
 import torch
 
+from dyadbot.training import mixture
 from dyadbot.training.transformer import N_STREAMS, ChainGenerator
 
 RIDGE = 1e-3  # correlation pulled this far towards the identity: always positive definite
@@ -75,6 +78,8 @@ def estimate_copula(model: ChainGenerator, batch: Mapping[str, torch.Tensor],
             lg, lv = lg[keep], lv[keep]
         if lg.shape[0] == 0:
             continue
+        if model.cfg.mixture:  # a mixture head: the errors within each code's own component
+            lg = mixture.responsible(lg, lv, d)
         out[s] = cholesky_factor(normal_scores(lg.reshape(-1, d, lg.shape[-1]),
                                                lv.reshape(-1, d), gen))
     return out.to(model.copula.dtype)

@@ -166,6 +166,7 @@ def manifest_entry(model: ChainGenerator) -> dict:
         "token_order": list(TOKEN_ORDER),
         "codebook_sizes": dict(zip(TOKEN_ORDER, cfg.codebook_sizes, strict=True)),
         **({"code_dims": cfg.code_dims} if cfg.vector else {}),
+        **({"code_mixture": cfg.code_mixture} if cfg.mixture else {}),
         "offsets": dict(zip(TOKEN_ORDER, cfg.offsets, strict=True)),
         "vocab_size": cfg.vocab_size,
         "bos_id": cfg.bos_id,

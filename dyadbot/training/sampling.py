@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import torch
 
+from dyadbot.training import mixture
 from dyadbot.training.transformer import N_STREAMS, ChainGenerator, ChainTransformer
 
 
@@ -56,6 +57,19 @@ def draw_at(logits: torch.Tensor, cfg: SamplingConfig, uniform: torch.Tensor) ->
     return hit.clamp_max(z.shape[-1] - 1)
 
 
+def pick_component(packed: torch.Tensor, dims: int, cfg: SamplingConfig,
+                   gen: torch.Generator) -> torch.Tensor:
+    """(B, K, 1 + D·L) packed mixture logits (decision 32) → (B, D, L) the number logits of
+    one component each, picked from the mixture logits at the temperature (greedy: the
+    likeliest)."""
+    weights, comps = mixture.split(packed, dims)
+    if cfg.temperature <= 0:
+        k = weights.argmax(dim=-1)
+    else:
+        k = torch.multinomial((weights / cfg.temperature).softmax(dim=-1), 1, generator=gen)[:, 0]
+    return comps[torch.arange(comps.shape[0]), k]
+
+
 def _content(net: ChainTransformer, codes: torch.Tensor, t: int, k: int) -> torch.Tensor:
     slot = net.layout.slots[k]
     rest = codes.shape[3:]  # () or (D,) with vector codes
@@ -69,7 +83,7 @@ def _content(net: ChainTransformer, codes: torch.Tensor, t: int, k: int) -> torc
 def run_schedule(model: ChainGenerator, cond: torch.Tensor, codes: torch.Tensor | None = None,
                  given: tuple[int, ...] = (), cfg: SamplingConfig | None = None):
     """Step the cache over cond's T steps; returns (codes (B,T,5), {stream: (B,T,K) logits});
-    with vector codes (B,T,5,D) and (B,T,D,L).
+    with vector codes (B,T,5,D) and (B,T,D,L); with a mixture head (B,T,K,1+D·L) packed.
 
     Streams in `given` (or all, when `codes` is given and `given` is empty) are teacher-forced
     from `codes`; the others are sampled. With `codes` and no `given`, every stream is forced
@@ -102,13 +116,18 @@ def run_schedule(model: ChainGenerator, cond: torch.Tensor, codes: torch.Tensor 
                 for s in slot.targets:
                     off, size = net.cfg.offsets[s], net.cfg.widths[s]
                     row = lg[:, 0, off:off + size]
-                    if c.vector:
+                    if c.mixture:
+                        row = row.reshape(b, c.code_mixture, -1)
+                        if prior is not None:
+                            row = mixture.with_prior(row, prior[:, s], c.code_dims)
+                    elif c.vector:
                         row = row.reshape(b, c.code_dims, -1)
-                    if prior is not None:
-                        row = row + prior[:, s]
+                        if prior is not None:
+                            row = row + prior[:, s]
                     logits.setdefault(s, []).append(row)
                     if s not in forced:
-                        out[:, t, s] = (draw(row, cfg, gen) if uniform is None
-                                        else draw_at(row, cfg, uniform[:, s]))
+                        numbers = pick_component(row, c.code_dims, cfg, gen) if c.mixture else row
+                        out[:, t, s] = (draw(numbers, cfg, gen) if uniform is None
+                                        else draw_at(numbers, cfg, uniform[:, s]))
             caches[i] = (pk, pv)
     return out, {s: torch.stack(v, dim=1) for s, v in logits.items()}

@@ -30,6 +30,7 @@ from dyadbot.audio.voice import VoiceNormaliser
 from dyadbot.errors import InputError
 from dyadbot.modelformat.parts import TOKEN_ORDER, stream
 from dyadbot.training import checkpoint as ck
+from dyadbot.training import mixture
 from dyadbot.training.config import TrainConfig
 from dyadbot.training.data import (
     UNKNOWN_IDENTITY,
@@ -148,7 +149,7 @@ def token_task(model_cfg: ChainConfig, optim, train_data: Sequence[TokenClip],
                   if token_noise > 0 else batch["codes"])
         logits = model(inputs, batch["features"], batch["speaker_id"],
                        batch["listener_id"], batch["mel"], present)  # through DDP, if any
-        loss, metrics = stream_loss(logits, batch["codes"], present)
+        loss, metrics = stream_loss(logits, batch["codes"], present, model_cfg.mixture_dims)
         if bool(present.all()):
             return StepResult(loss, metrics)
         carried = present.sum(dim=0).tolist()  # windows per stream: the metrics' weights
@@ -232,7 +233,8 @@ def evaluate_tokens(model: ChainGenerator, batch: Mapping[str, torch.Tensor]) ->
     codes = batch["codes"]
     logits = unwrap(model)(codes, batch["features"], batch["speaker_id"],
                            batch["listener_id"], batch["mel"], present)
-    loss, per = stream_loss(logits, codes, present)
+    cfg = unwrap(model).cfg
+    loss, per = stream_loss(logits, codes, present, cfg.mixture_dims)
     carried = {s: None if present is None or bool(present[:, s].all()) else present[:, s]
                for s in logits}  # None: every window carries the stream
     scored = [s for s in sorted(logits) if carried[s] is None or bool(carried[s].any())]
@@ -240,6 +242,8 @@ def evaluate_tokens(model: ChainGenerator, batch: Mapping[str, torch.Tensor]) ->
            **{f"val_ce_{TOKEN_ORDER[s]}": per[f"ce_{TOKEN_ORDER[s]}"] for s in scored}}
     acc = []
     for s, lg in logits.items():
+        if cfg.mixture:  # each number's likeliest level under the mixture's marginal
+            lg = mixture.marginal_logits(lg, cfg.code_dims)
         hit = lg.argmax(-1) == codes[:, :, s]
         if carried[s] is not None:
             if not bool(carried[s].any()):
@@ -365,6 +369,7 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
                                   "code_prior": code_dims > 1,
                                   "code_copula": code_dims > 1,
                                   "code_input": "values" if code_dims > 1 else "levels",
+                                  "code_mixture": cfg.transformer.code_mixture if code_dims > 1 else 1,
                                   "codebook_sizes": [levels[s] for s in TOKEN_ORDER]})
     args = (stats, cfg.transformer.features, ids, cfg.n_expr, mcfg.block_steps, windows.pop(),
             cfg.transformer.voice_normalise)

@@ -36,6 +36,7 @@ from torch.nn import functional as F
 
 from dyadbot.errors import InputError
 from dyadbot.modelformat.parts import TOKEN_ORDER
+from dyadbot.training import mixture
 from dyadbot.training.encoders import ConditionConfig, Conditioner, StyleEncoder
 
 N_STREAMS = len(TOKEN_ORDER)
@@ -168,6 +169,9 @@ class ChainConfig:
     # vector codes: draw a step's numbers through a Gaussian copula (decision 27) whose
     # per-stream factor `ChainGenerator.copula` is estimated from the model's own errors
     code_copula: bool = False
+    # vector codes: K > 1 factorised components per stream and step, picked by K mixture
+    # logits before the numbers are drawn (decision 32, `dyadbot.training.mixture`)
+    code_mixture: int = 1
 
     def __post_init__(self) -> None:
         if self.d_model % self.n_heads:
@@ -187,6 +191,10 @@ class ChainConfig:
             raise InputError("transformer code_prior needs vector codes (code_dims > 1)")
         if self.code_copula and not self.vector:
             raise InputError("transformer code_copula needs vector codes (code_dims > 1)")
+        if self.code_mixture < 1:
+            raise InputError(f"transformer code_mixture must be >= 1, got {self.code_mixture}")
+        if self.mixture and not self.vector:
+            raise InputError("transformer code_mixture > 1 needs vector codes (code_dims > 1)")
         if self.vector and len(set(self.codebook_sizes)) != 1:
             raise InputError("vector codes (code_dims > 1) need one level count for every "
                              f"stream, got {self.codebook_sizes}")
@@ -202,8 +210,21 @@ class ChainConfig:
         return self.code_dims > 1
 
     @property
+    def mixture_dims(self) -> int:
+        """`stream_loss`'s mixture_dims: D with a mixture head, else 0."""
+        return self.code_dims if self.mixture else 0
+
+    @property
+    def mixture(self) -> bool:
+        """Whether each stream's step is drawn from a mixture of `code_mixture` components."""
+        return self.code_mixture > 1
+
+    @property
     def widths(self) -> tuple[int, ...]:
-        """Logit columns per stream: its codebook size, or D × levels for vector codes."""
+        """Logit columns per stream: its codebook size, or D × levels for vector codes, or
+        K × (1 + D × levels) with a mixture head (`dyadbot.training.mixture`)."""
+        if self.mixture:
+            return tuple(self.code_mixture * (1 + self.code_dims * k) for k in self.codebook_sizes)
         return tuple(self.code_dims * k for k in self.codebook_sizes)
 
     @property
@@ -253,6 +274,8 @@ class ChainConfig:
             del out["code_prior"]
         if not self.code_copula:
             del out["code_copula"]
+        if not self.mixture:
+            del out["code_mixture"]
         if self.code_input == "levels":
             del out["code_input"]
         return out
@@ -437,13 +460,16 @@ class ChainTransformer(nn.Module):
 
     def stream_logits(self, logits: torch.Tensor) -> dict[int, torch.Tensor]:
         """(B, T*n_slots, vocab) → {target stream: (B, T, codebook size)}; vector codes:
-        (B, T, D, levels)."""
+        (B, T, D, levels); a mixture head: (B, T, K, 1 + D × levels) packed."""
         b, length, v = logits.shape
         steps = length // self.layout.n_slots
         per = logits.view(b, steps, self.layout.n_slots, v)
         off, size = self.cfg.offsets, self.cfg.widths
         out = {s: per[:, :, k, off[s]:off[s] + size[s]] for s, k in self.layout.targets.items()}
-        if self.cfg.vector:
+        if self.cfg.mixture:
+            k = self.cfg.code_mixture
+            out = {s: lg.reshape(b, steps, k, -1) for s, lg in out.items()}
+        elif self.cfg.vector:
             d = self.cfg.code_dims
             out = {s: lg.reshape(b, steps, d, -1) for s, lg in out.items()}
         return out
@@ -511,7 +537,11 @@ class ChainGenerator(nn.Module):
         if self.cfg.code_prior:
             bos = torch.full_like(codes[:, :1], self.cfg.bos_id)
             prior = self.prior_logits(torch.cat([bos, codes[:, :-1]], dim=1))  # (B,T,5,D,L)
-            out = {s: lg + prior[:, :, s] for s, lg in out.items()}
+            if self.cfg.mixture:
+                d = self.cfg.code_dims
+                out = {s: mixture.with_prior(lg, prior[:, :, s], d) for s, lg in out.items()}
+            else:
+                out = {s: lg + prior[:, :, s] for s, lg in out.items()}
         return out
 
     def forward(self, codes: torch.Tensor, features: torch.Tensor, speaker_id: torch.Tensor,
@@ -522,7 +552,7 @@ class ChainGenerator(nn.Module):
 
 
 def stream_loss(logits: dict[int, torch.Tensor], codes: torch.Tensor,
-                present: torch.Tensor | None = None
+                present: torch.Tensor | None = None, mixture_dims: int = 0
                 ) -> tuple[torch.Tensor, dict[str, float]]:
     """Mean over streams of each stream's code cross-entropy; per-stream values by name.
 
@@ -531,22 +561,33 @@ def stream_loss(logits: dict[int, torch.Tensor], codes: torch.Tensor,
     number of streams, so each stream keeps its weight whatever the batch holds. Without
     `present`, or when every window carries every stream, the plain mean is computed as
     it always was (the same bytes).
+
+    With `mixture_dims` D > 0 the logits are a mixture head's, packed (decision 32), and a
+    stream's cross-entropy is the mixture's negative log-likelihood per number.
     """
     if present is not None and not bool(present.all()):
-        return _masked_stream_loss(logits, codes, present)
-    per = {TOKEN_ORDER[s]: F.cross_entropy(lg.reshape(-1, lg.shape[-1]),
-                                           codes[:, :, s].reshape(-1))
-           for s, lg in sorted(logits.items())}
+        return _masked_stream_loss(logits, codes, present, mixture_dims)
+    if mixture_dims:
+        per = {TOKEN_ORDER[s]: mixture.nll_per_number(lg, codes[:, :, s], mixture_dims).mean()
+               for s, lg in sorted(logits.items())}
+    else:
+        per = {TOKEN_ORDER[s]: F.cross_entropy(lg.reshape(-1, lg.shape[-1]),
+                                               codes[:, :, s].reshape(-1))
+               for s, lg in sorted(logits.items())}
     total = torch.stack(list(per.values())).mean()
     return total, {f"ce_{k}": float(v.detach()) for k, v in per.items()}
 
 
 def _masked_stream_loss(logits: dict[int, torch.Tensor], codes: torch.Tensor,
-                        present: torch.Tensor) -> tuple[torch.Tensor, dict[str, float]]:
+                        present: torch.Tensor, mixture_dims: int = 0
+                        ) -> tuple[torch.Tensor, dict[str, float]]:
     per = {}
     for s, lg in sorted(logits.items()):
-        ce = F.cross_entropy(lg.reshape(-1, lg.shape[-1]), codes[:, :, s].reshape(-1),
-                             reduction="none").view(codes.shape[0], -1)
+        if mixture_dims:
+            ce = mixture.nll_per_number(lg, codes[:, :, s], mixture_dims)  # (B, T)
+        else:
+            ce = F.cross_entropy(lg.reshape(-1, lg.shape[-1]), codes[:, :, s].reshape(-1),
+                                 reduction="none").view(codes.shape[0], -1)
         # multiplying by 0 (not dropping the rows) keeps every parameter in the graph, as
         # DDP needs, while giving the absent tokens exactly zero loss and gradient
         weight = present[:, s].to(ce.dtype)[:, None].expand_as(ce)
