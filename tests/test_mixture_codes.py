@@ -67,6 +67,20 @@ def test_manifest_says_mixture_head_in_a_newer_format(mixture_model, model):
     assert model.chain.mixture and model.chain.widths == (K * (1 + d * LEVELS),) * len(TOKEN_ORDER)
 
 
+def test_loader_refuses_a_mixture_the_columns_do_not_hold(mixture_model, tmp_path):
+    import shutil
+
+    from dyadbot.generator.errors import ModelDirError
+
+    bad = tmp_path / "model"
+    shutil.copytree(mixture_model / "model", bad)
+    m = json.loads((bad / "manifest.json").read_text())
+    m["transformer"]["code_mixture"] = K + 1  # as if hand-edited
+    (bad / "manifest.json").write_text(json.dumps(m))
+    with pytest.raises(ModelDirError, match="mixture head .4 components. does not fit"):
+        load_model(bad)
+
+
 def test_runtime_sampler_reproduces_the_torch_reference(model, mixture_model, conversation_wav):
     """Greedy (likeliest component, then each number's likeliest level) the onnxruntime chain
     draws the torch reference's codes, and the cache's teacher-forced logits equal the full

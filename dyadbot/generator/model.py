@@ -222,6 +222,10 @@ def load_model(model_dir: str | os.PathLike, threads: int = 1) -> GeneratorModel
     if any(m.code_dims[s] != chain.code_dims for s in TOKEN_ORDER):
         raise ModelDirError(f"{where}: the transformer reads {chain.code_dims} number(s) a "
                             f"code, the VQ-VAEs give {m.code_dims}; {REEXPORT}")
+    if chain.mixture and (not chain.vector or sum(chain.widths) != chain.vocab_size):
+        raise ModelDirError(f"{where}: the transformer's mixture head ({chain.code_mixture} "
+                            f"components) does not fit its {chain.vocab_size} logit columns; "
+                            f"{REEXPORT}")
     if face_dim != dims["listener_face"]:
         raise ModelDirError(f"{where}: face regressor and listener face VQ-VAE differ in width; "
                             f"{REEXPORT}")
