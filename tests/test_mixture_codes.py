@@ -180,3 +180,16 @@ def test_a_mixture_needs_vector_codes():
     with pytest.raises(InputError, match="code_mixture must be in 1..64"):
         load_config("tiny", ["transformer.code_mixture=0"])
     assert "code_mixture" not in ChainConfig().to_dict()  # older models described as before
+
+
+def test_training_a_mixture_on_codebook_tokenizers_is_refused(tiny_model):
+    """`--set transformer.code_mixture=2` with one-code (codebook) tokenizers: one line that
+    says what to change, before any tokenising or training."""
+    from dyadbot.training.config import load_config
+    from dyadbot.training.toy import toy_clips
+    from dyadbot.training.train_transformer import transformer_task
+
+    cfg = load_config("tiny", ["transformer.code_mixture=2", "transformer.block_size=40"])
+    clips = toy_clips(2, 4.0, seed=3, audio=True)
+    with pytest.raises(InputError, match="needs vector codes.*vq.quantizer=fsq"):
+        transformer_task(cfg, clips, {s: tiny_model / s for s in TOKEN_ORDER})

@@ -183,7 +183,7 @@ class ChainSampler:
                                     row if n == 1 else np.repeat(row, n, axis=1))
                 for j, x, cols in draws:
                     if vector:
-                        rows = self._numbers(logits[j, cols], x, greedy[x], temps[x])
+                        rows = self._numbers(logits[j, cols], greedy[x], temps[x])
                         if prior is not None:
                             rows = rows + prior[x]
                         current[x] = (draw_rows(rows, greedy[x], temps[x], top_k, rng)
@@ -197,7 +197,7 @@ class ChainSampler:
         self.n += 1
         return codes
 
-    def _numbers(self, row: np.ndarray, x: int, greedy: bool, temperature: float) -> np.ndarray:
+    def _numbers(self, row: np.ndarray, greedy: bool, temperature: float) -> np.ndarray:
         """One vector stream's (D, L) number logits from its logit columns: the columns
         themselves, or with a mixture head (decision 32) those of one component, picked from
         the mixture logits at the stream's temperature (greedy: the likeliest)."""

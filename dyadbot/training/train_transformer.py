@@ -369,7 +369,7 @@ def transformer_task(cfg: TrainConfig, clips: Sequence[Clip], vq_paths: Mapping[
                                   "code_prior": code_dims > 1,
                                   "code_copula": code_dims > 1,
                                   "code_input": "values" if code_dims > 1 else "levels",
-                                  "code_mixture": cfg.transformer.code_mixture if code_dims > 1 else 1,
+                                  "code_mixture": cfg.transformer.code_mixture,
                                   "codebook_sizes": [levels[s] for s in TOKEN_ORDER]})
     args = (stats, cfg.transformer.features, ids, cfg.n_expr, mcfg.block_steps, windows.pop(),
             cfg.transformer.voice_normalise)

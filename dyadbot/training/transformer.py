@@ -194,7 +194,8 @@ class ChainConfig:
         if self.code_mixture < 1:
             raise InputError(f"transformer code_mixture must be >= 1, got {self.code_mixture}")
         if self.mixture and not self.vector:
-            raise InputError("transformer code_mixture > 1 needs vector codes (code_dims > 1)")
+            raise InputError("transformer code_mixture > 1 needs vector codes (code_dims > 1): "
+                             "train the five tokenizers with vq.quantizer=fsq")
         if self.vector and len(set(self.codebook_sizes)) != 1:
             raise InputError("vector codes (code_dims > 1) need one level count for every "
                              f"stream, got {self.codebook_sizes}")
