@@ -9,7 +9,6 @@ import json
 
 import numpy as np
 import pytest
-import soundfile as sf
 
 torch = pytest.importorskip("torch")
 
@@ -21,12 +20,9 @@ from dyadbot.generator import (  # noqa: E402
     load_conversation,
     load_model,
 )
-from dyadbot.generator.chain import ChainSampler  # noqa: E402
-from dyadbot.generator.features import normalise, person_features  # noqa: E402
 from dyadbot.generator.sampling import component_rows  # noqa: E402
 from dyadbot.modelformat.parts import TOKEN_ORDER  # noqa: E402
 from dyadbot.training import mixture  # noqa: E402
-from dyadbot.training.toy import toy_motion  # noqa: E402
 
 LEVELS, K = 5, 3
 
@@ -48,10 +44,9 @@ def model(mixture_model):
 
 @pytest.fixture(scope="module")
 def conversation_wav(tmp_path_factory):
-    _, audio = toy_motion(10.0, seed=12)
-    path = tmp_path_factory.mktemp("conv") / "conv.wav"
-    sf.write(path, audio.T, 16000)
-    return path
+    from chain_reference import toy_conversation_wav
+
+    return toy_conversation_wav(tmp_path_factory.mktemp("conv"), 10.0, seed=12)
 
 
 def _packed(weights, comps) -> torch.Tensor:
@@ -85,24 +80,12 @@ def test_runtime_sampler_reproduces_the_torch_reference(model, mixture_model, co
     """Greedy (likeliest component, then each number's likeliest level) the onnxruntime chain
     draws the torch reference's codes, and the cache's teacher-forced logits equal the full
     forward pass's."""
-    from dyadbot.training.sampling import SamplingConfig, run_schedule
-    from dyadbot.training.train_transformer import load_transformer
+    from chain_reference import greedy_runtime_and_reference
 
-    ref, _ = load_transformer(mixture_model / "transformer")
+    got, want, logits, full, ref = greedy_runtime_and_reference(
+        model, mixture_model / "transformer", conversation_wav)
     assert ref.cfg.code_mixture == K
-    x = normalise(model, person_features(load_conversation(conversation_wav), model))
-    steps = model.chain.block_steps
-    feats = x[:1, : 4 * steps]
-    style = model.run("style_encoder", {"mel": feats[:, :, model.mel_columns]})[0]
-    cond = model.run("audio_encoder", {"features": feats[:, :, model.cond_columns],
-                                        "style": style, "speaker_id": np.zeros(1, np.int64),
-                                        "listener_id": np.zeros(1, np.int64)})[0]
-    want, logits = run_schedule(ref, torch.from_numpy(cond), cfg=SamplingConfig(temperature=0))
-    sampler = ChainSampler(model, SamplingSettings(0.0, 0, 0), overlap=2)
-    got = np.stack([sampler.step(cond[0, t]) for t in range(steps)])
     assert np.array_equal(got, want[0].numpy())
-    with torch.no_grad():
-        full = ref.logits(want, torch.from_numpy(cond))
     for s, lg in full.items():
         assert lg.shape[-2:] == (K, 1 + model.chain.code_dims * LEVELS)
         assert torch.allclose(lg, logits[s], atol=1e-4)

@@ -10,7 +10,6 @@ import shutil
 
 import numpy as np
 import pytest
-import soundfile as sf
 
 torch = pytest.importorskip("torch")
 
@@ -22,12 +21,9 @@ from dyadbot.generator import (  # noqa: E402
     load_model,
     style_vector,
 )
-from dyadbot.generator.chain import ChainSampler  # noqa: E402
 from dyadbot.generator.errors import ModelDirError  # noqa: E402
-from dyadbot.generator.features import normalise, person_features  # noqa: E402
 from dyadbot.generator.sampling import draw_rows, draw_rows_at, draw_with  # noqa: E402
 from dyadbot.modelformat.parts import TOKEN_ORDER  # noqa: E402
-from dyadbot.training.toy import toy_motion  # noqa: E402
 
 LEVELS = 5
 
@@ -49,10 +45,9 @@ def model(fsq_model):
 
 @pytest.fixture(scope="module")
 def conversation_wav(tmp_path_factory):
-    _, audio = toy_motion(12.0, seed=11)
-    path = tmp_path_factory.mktemp("conv") / "conv.wav"
-    sf.write(path, audio.T, 16000)
-    return path
+    from chain_reference import toy_conversation_wav
+
+    return toy_conversation_wav(tmp_path_factory.mktemp("conv"), 12.0, seed=11)
 
 
 def test_manifest_says_vector_codes_and_a_newer_format(fsq_model, model):
@@ -79,24 +74,13 @@ def test_loader_refuses_a_transformer_that_reads_other_codes(fsq_model, tmp_path
 def test_runtime_sampler_reproduces_the_torch_reference(model, fsq_model, conversation_wav):
     """The numpy/onnxruntime chain draws the same vector codes as the torch reference
     (greedy), and teacher-forced logits through the cache equal the full forward pass."""
-    from dyadbot.training.sampling import SamplingConfig, run_schedule
-    from dyadbot.training.train_transformer import load_transformer
+    from chain_reference import greedy_runtime_and_reference
 
-    ref, _ = load_transformer(fsq_model / "transformer")
-    x = normalise(model, person_features(load_conversation(conversation_wav), model))
+    got, want, logits, full, _ = greedy_runtime_and_reference(
+        model, fsq_model / "transformer", conversation_wav)
     steps = model.chain.block_steps
-    feats = x[:1, : 4 * steps]
-    style = model.run("style_encoder", {"mel": feats[:, :, model.mel_columns]})[0]
-    cond = model.run("audio_encoder", {"features": feats[:, :, model.cond_columns],
-                                        "style": style, "speaker_id": np.zeros(1, np.int64),
-                                        "listener_id": np.zeros(1, np.int64)})[0]
-    want, logits = run_schedule(ref, torch.from_numpy(cond), cfg=SamplingConfig(temperature=0))
     assert want.shape == (1, steps, len(TOKEN_ORDER), model.chain.code_dims)
-    sampler = ChainSampler(model, SamplingSettings(0.0, 0, 0), overlap=2)
-    got = np.stack([sampler.step(cond[0, t]) for t in range(steps)])
     assert np.array_equal(got, want[0].numpy())
-    with torch.no_grad():
-        full = ref.logits(want, torch.from_numpy(cond))
     for s, lg in full.items():
         assert torch.allclose(lg, logits[s], atol=1e-4)
 
